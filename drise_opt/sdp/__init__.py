@@ -22,13 +22,17 @@ from .closed_form import (
 )
 from .data import effective_radius, prepare_data
 from .gelbrich import GelbrichSDP, cached_sdp, least_favourable_sdp
+from .gelbrich_dual import GelbrichMinimax, gelbrich_minimax, gelbrich_worst_case
 from .problem import MinimaxProblem, solve_minimax, worst_case
 from .result import MinimaxResult
 from .sets import largest_trace_member
 from .stationary import NoiseCentricSDP, NoiseCentricSolution, unbiased_posterior
 
 __all__ = [
+    "GelbrichMinimax",
     "GelbrichSDP",
+    "gelbrich_minimax",
+    "gelbrich_worst_case",
     "cached_sdp",
     "least_favourable_sdp",
     "MinimaxProblem",

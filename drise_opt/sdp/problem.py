@@ -15,15 +15,18 @@ import numpy as np
 
 from ..ambiguity.moment import MomentSet
 from ..ambiguity.protocol import AmbiguitySet, check_set
+from ..ambiguity.wasserstein import WassersteinSet
 from ..errors import DimensionError, ParameterRangeError, RankConditionError, SolverFailure
+from ..linalg import symmetrize
 from . import closed_form
 from .closed_form import WorstCase, lmmse_gain, worst_case_mse
 from .data import SdpData, is_moment_set, prepare_data
+from .gelbrich_dual import GelbrichMinimax, gelbrich_minimax
 from .maxmin_sdp import MaxminSDP
 from .minimax_sdp import MinimaxSDP, _shift_scale
 from .result import MinimaxResult
 from .runner import RunInfo, check_solver, check_solver_opts, run_problem
-from .sets import SetsSDP
+from .sets import SetsSDP, SetWorstCase
 
 __all__ = ["CHECK_RTOL", "MinimaxProblem", "solve_minimax", "worst_case"]
 
@@ -358,6 +361,13 @@ class MinimaxProblem:
         lifted saddle-point SDP gives the min-max gain and value and the mean-free max-min SDP
         the max-min value. In both cases the gain is certified by the worst-case SDP:
         ``minimax_value`` is its exact worst case ``J(K)``.
+
+        A joint :class:`~drise_opt.ambiguity.WassersteinSet` (``p = 0``) gets one more step: the
+        SDP's gain, accurate to ~1e-5 only (the optimal moment is read off a flat optimum), is
+        polished by Newton's method on the Gelbrich dual (:mod:`drise_opt.sdp.gelbrich_dual`, an
+        independent formulation); the dual's minimum must equal the saddle-point SDP's optimum and
+        the worst-case SDP's value of the polished gain (``check_rtol``), and the result's worst
+        case is the dual's.
         """
         P, C, R, G = data.caller
         Gc = G if self.p else None
@@ -369,19 +379,37 @@ class MinimaxProblem:
             sp, K = sdp.maxmin(P, C, R, Gc, lifted=True)
         else:
             sp, K = xm, Kxm
-        K_mult = sdp.multiplier_gain  # of the SDP that gave K
-        wc = sdp.worst_case(K, P, C, R)
-        if abs(sp.value - wc.value) > self.check_rtol * abs(wc.value) and K_mult is not None:
-            # the minimum-MSE gain of the SDP's moment can miss (a face of optimal moments, read
-            # off inaccurately); the LMI's multiplier is the second candidate: keep the better one
-            if self.p:  # onto K F = G exactly (caller's units)
-                F = C @ Gc
-                K_mult = K_mult - np.linalg.solve(F.T @ F, (K_mult @ F - Gc).T).T @ F.T
-            wc2 = sdp.worst_case(K_mult, P, C, R)
-            if wc2.value < wc.value:
-                K, wc = K_mult, wc2
         solvers = sorted({xm.solver, sp.solver})
         solver = solvers[0] if len(solvers) == 1 else ", ".join(solvers)
+        polished = _gelbrich_polish(js, P, C, R, K) if not self.p else None
+        if polished is not None:
+            # a joint Gelbrich ball: the SDP's gain polished to round-off by Newton on the
+            # Gelbrich dual (module gelbrich_dual: the SDP's matrices are good to ~1e-5 only);
+            # the worst-case SDP of the polished gain certifies the dual's value
+            source, K, v = "gelbrich-dual", polished.gain, polished.value
+            check = sdp.worst_case(K, P, C, R)
+            if abs(check.value - v) > self.check_rtol * abs(v):
+                raise SolverFailure(
+                    f"min-max result failed its consistency checks (check_rtol = {self.check_rtol:g}): the "
+                    f"Gelbrich dual's worst case {v:.10g} of its gain differs from the worst-case SDP's "
+                    f"{check.value:.10g} by {abs(check.value - v) / abs(v):.2e} relative",
+                    status="inconsistent", solver=solver)
+            n, Z = self.n, polished.worst_cov
+            wc = SetWorstCase(value=v, state_shift=np.zeros(n), noise_shift=np.zeros(self.l),
+                              state_cov=Z[:n, :n], noise_cov=Z[n:, n:], error_moment=polished.error_moment)
+        else:
+            source = "saddle"
+            K_mult = sdp.multiplier_gain  # of the SDP that gave K
+            wc = sdp.worst_case(K, P, C, R)
+            if abs(sp.value - wc.value) > self.check_rtol * abs(wc.value) and K_mult is not None:
+                # the minimum-MSE gain of the SDP's moment can miss (a face of optimal moments, read
+                # off inaccurately); the LMI's multiplier is the second candidate: keep the better one
+                if self.p:  # onto K F = G exactly (caller's units)
+                    F = C @ Gc
+                    K_mult = K_mult - np.linalg.solve(F.T @ F, (K_mult @ F - Gc).T).T @ F.T
+                wc2 = sdp.worst_case(K_mult, P, C, R)
+                if wc2.value < wc.value:
+                    K, wc = K_mult, wc2
         v, tol = wc.value, self.check_rtol * abs(wc.value)
         found = []
         if abs(sp.value - v) > tol:
@@ -400,7 +428,7 @@ class MinimaxProblem:
             posterior_cov=wc.error_moment, status=sp.status,
             solve_time=xm.solve_time + (sp.solve_time if sp is not xm else 0.0),
             maxmin_gain=Kxm, maxmin_state_cov=xm.state_cov, maxmin_noise_cov=xm.noise_cov,
-            lifted_maxmin_value=sp.value, solver=solver, sdp_value=sp.value, gain_source="saddle",
+            lifted_maxmin_value=sp.value, solver=solver, sdp_value=sp.value, gain_source=source,
         )
 
     def _unbiased(self, K: np.ndarray, data: SdpData) -> np.ndarray:
@@ -564,6 +592,23 @@ class MinimaxProblem:
                 status="inconsistent",
                 solver=solver,
             )
+
+
+def _gelbrich_polish(js: AmbiguitySet | None, P: np.ndarray, C: np.ndarray, R: np.ndarray,
+                     K: np.ndarray) -> GelbrichMinimax | None:
+    """For a joint :class:`~drise_opt.ambiguity.WassersteinSet` (described by its own constraints)
+    around a definite nominal: the min-max gain by Newton on the Gelbrich dual, started at the
+    SDP's gain ``K`` (:mod:`drise_opt.sdp.gelbrich_dual`); ``None`` for any other set."""
+    if js is None or not isinstance(js, WassersteinSet) or js.is_nominal:
+        return None
+    if next(c for c in type(js).__mro__ if "constraints" in c.__dict__) is not WassersteinSet:
+        return None  # a subclass with its own description: not the Gelbrich ball
+    PCt = P @ C.T
+    N = np.block([[P, PCt], [PCt.T, C @ PCt + R]])
+    lam = np.linalg.eigvalsh(symmetrize(N))
+    if not lam[0] > 1e-12 * lam[-1]:
+        return None  # a singular nominal: the dual needs (gamma I - D)^{-1} N on its whole range
+    return gelbrich_minimax(N, P.shape[0], float(js.radius), K0=K)
 
 
 def _error_moment(K: np.ndarray, Mxx: np.ndarray, Mxy: np.ndarray, Myy: np.ndarray) -> np.ndarray:

@@ -63,9 +63,13 @@ class MinimaxResult:
     sdp_value : float
         Optimal value reported by the min-max SDP.
     gain_source : str
-        ``"primal"`` (the SDP's own gain, the multiplier of its Schur LMI) or ``"dual"`` (the
-        minimum-MSE gain of the saddle-point moment); both are projected onto ``K C G = G`` and
-        the one with the lower exact worst-case MSE is returned (note Section 6).
+        Moment sets: ``"primal"`` (the SDP's own gain, the multiplier of its Schur LMI) or
+        ``"dual"`` (the minimum-MSE gain of the saddle-point moment); both are projected onto
+        ``K C G = G`` and the one with the lower exact worst-case MSE is returned (note Section 6).
+        Other sets: ``"saddle"`` (from the saddle-point SDP), or ``"gelbrich-dual"`` for a joint
+        :class:`~drise_opt.ambiguity.WassersteinSet`, whose gain is then polished by Newton's
+        method on the Gelbrich dual (:mod:`drise_opt.sdp.gelbrich_dual`; ``worst_*`` and
+        ``posterior_cov`` are that dual's worst case, certified by the worst-case SDP).
     """
 
     gain: np.ndarray

@@ -158,16 +158,18 @@ def test_w_and_kl_drise_agree_with_the_sdp_filter_along_a_run(seed, kind, param)
         closed = DRISE(sys, x0, P0, state_set=KLSet(param))
         sdp = SDPRobustFilter(sys, x0, P0, prior_set=KLSet(param))
     a, b = closed.run(Y), sdp.run(Y)
-    # KL: 1e-5 (measured <= 3.9e-6). Wasserstein: the Gelbrich SDP's matrices are accurate to ~1e-5
-    # where the problem is flat (note W3.3; its values to ~1e-10); measured up to 9.7e-6 on the run's
-    # P and 1.8e-5 on a step's gain, so its bounds leave a margin: 2e-5 and 3e-5
-    tol, tol_K = (2e-5, 3e-5) if kind == "W" else (1e-5, 1e-5)
+    # The bound, 1e-5, on everything. Measured: KL <= 7.6e-6; Wasserstein <= 5.4e-8 (the
+    # reference's joint-ball gain comes from Newton on the Gelbrich dual, sdp/gelbrich_dual.py, so
+    # what is left is Frank-Wolfe's tolerance; the bare SDP gave 1.8e-5 on a step's gain)
+    tol = 1e-5
     for name in ("x", "P", "d", "Pd"):
         assert rel(getattr(b, name), getattr(a, name)) < tol, name
     worst_K = worst_P = 0.0
     for (Ka, Pa), (Kb, Pb) in zip(*_per_step(sys, a, x0, P0, [_kernel(closed), _kernel(sdp)]), strict=True):
         worst_K, worst_P = max(worst_K, rel(Kb, Ka)), max(worst_P, rel(Pb, Pa))
-    assert worst_K < tol_K and worst_P < tol, (worst_K, worst_P)
+    assert worst_K < tol and worst_P < tol, (worst_K, worst_P)
+    if kind == "W":  # the SDPs alone do not get there: the dual's polish is what is checked
+        assert sdp._params["joint_set"] is not None and worst_K < 1e-6
     # and the structure matters: not the plain (state-only) filter on the same record
     plain = (WassersteinKalmanFilter(sys, x0, P0, param) if kind == "W" else KLRobustKalmanFilter(sys, x0, P0, param))
     assert rel(plain.run(Y).x, a.x) > 1e-2
