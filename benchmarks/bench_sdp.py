@@ -4,6 +4,7 @@ Usage::
 
     python benchmarks/bench_sdp.py [--reps 100] [--n 4] [--l 4] [--p 2] [--seed 0]
                                    [--modes sdp closed_form] [--no-direct] [--solver-opts JSON]
+                                   [--baseline DIR]
 
 For each max-min mode (``sdp``: min-max SDP + max-min SDP; ``closed_form``: min-max SDP only,
 the max-min from its proved closed form) and each of ``reps`` random data sets it times, in
@@ -22,13 +23,21 @@ resolve spent in the solver calls (``solve``: wall time of the attempts, includi
 parameter map) and in Clarabel itself (``clarabel``: Clarabel's own solve time), and ``cold``,
 the very first construct + solve in the process (one sample). ``--no-direct`` re-solves through
 ``cvxpy.Problem.solve`` (the behaviour before the direct path), for comparison.
+
+``--baseline DIR`` times a second copy of the package, ``DIR/drise_opt`` (another commit, e.g.
+``git archive main drise_opt | tar -x -C DIR``), imported under another name, in the same loop:
+each step of each data set is timed for both, in alternating order, and the ratios of the
+medians (this / baseline) are printed.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -73,34 +82,59 @@ def _timed(fn, *args, **kwargs):
     return out, time.perf_counter() - w0, time.process_time() - c0
 
 
-def bench(mode: str, data, n: int, l: int, p: int, sx: MomentSet, sv: MomentSet,
-          opts: dict, direct: bool) -> dict:
-    kw = {"maxmin": mode, "solver_opts": opts, "direct": direct}
-    t0 = time.perf_counter()
-    prob = MinimaxProblem(n, l, p, sx, sv, **kw)
-    prob.solve(*data[0])
-    cold = time.perf_counter() - t0
-    prob.solve(*data[1])  # second solve: sets up (and checks) the direct path once
+def _load_baseline(directory: str):
+    """The package ``directory/drise_opt`` imported as ``drise_opt_baseline`` (relative imports only)."""
+    root = Path(directory) / "drise_opt"
+    spec = importlib.util.spec_from_file_location(
+        "drise_opt_baseline", root / "__init__.py", submodule_search_locations=[str(root)])
+    if spec is None or spec.loader is None:
+        raise SystemExit(f"--baseline: no package at {root}")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["drise_opt_baseline"] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
-    s = {k: [] for k in ("build", "first", "rebuild", "rebuild_cpu", "resolve", "resolve_cpu",
-                         "solve", "clarabel")}
-    for d in data:
-        fresh, wb, cb = _timed(MinimaxProblem, n, l, p, sx, sv, **kw)
-        _, wf, cf = _timed(fresh.solve, *d)
-        res, wr, cr = _timed(prob.solve, *d)
-        s["build"].append(wb)
-        s["first"].append(wf)
-        s["rebuild"].append(wb + wf)
-        s["rebuild_cpu"].append(cb + cf)
-        s["resolve"].append(wr)
-        s["resolve_cpu"].append(cr)
-        s["solve"].append(res.solve_time)
-        s["clarabel"].append(_clarabel_time(prob))
-    med = {k: float(np.median(v)) for k, v in s.items()}
-    med["cold"] = cold
-    med["ratio"] = med["rebuild"] / med["resolve"]
-    med["ratio_cpu"] = med["rebuild_cpu"] / med["resolve_cpu"]
-    return med
+
+KEYS = ("build", "first", "rebuild", "rebuild_cpu", "resolve", "resolve_cpu", "solve", "clarabel")
+
+
+def bench(mode: str, data, n: int, l: int, p: int, sets: dict, opts: dict, direct: bool) -> dict:
+    """Medians per contender (``sets``: name -> (MinimaxProblem class, state set, noise set)),
+    every step of every data set timed for each contender in turn (the order alternates)."""
+    kw = {"maxmin": mode, "solver_opts": opts, "direct": direct}
+    probs, s, cold = {}, {}, {}
+    for name, (cls, sx, sv) in sets.items():
+        t0 = time.perf_counter()
+        prob = cls(n, l, p, sx, sv, **kw)
+        prob.solve(*data[0])
+        cold[name] = time.perf_counter() - t0
+        prob.solve(*data[1])  # second solve: sets up (and checks) the direct path once
+        probs[name] = prob
+        s[name] = {k: [] for k in KEYS}
+    names = list(sets)
+    for i, d in enumerate(data):
+        for name in names if i % 2 == 0 else names[::-1]:
+            cls, sx, sv = sets[name]
+            prob, rec = probs[name], s[name]
+            fresh, wb, cb = _timed(cls, n, l, p, sx, sv, **kw)
+            _, wf, cf = _timed(fresh.solve, *d)
+            res, wr, cr = _timed(prob.solve, *d)
+            rec["build"].append(wb)
+            rec["first"].append(wf)
+            rec["rebuild"].append(wb + wf)
+            rec["rebuild_cpu"].append(cb + cf)
+            rec["resolve"].append(wr)
+            rec["resolve_cpu"].append(cr)
+            rec["solve"].append(res.solve_time)
+            rec["clarabel"].append(_clarabel_time(prob))
+    out = {}
+    for name in names:
+        med = {k: float(np.median(v)) for k, v in s[name].items()}
+        med["cold"] = cold[name]
+        med["ratio"] = med["rebuild"] / med["resolve"]
+        med["ratio_cpu"] = med["rebuild_cpu"] / med["resolve_cpu"]
+        out[name] = med
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -116,23 +150,37 @@ def main(argv: list[str] | None = None) -> None:
                     help="re-solve through cvxpy.Problem.solve instead of the direct path")
     ap.add_argument("--solver-opts", type=json.loads, default={},
                     help='extra Clarabel options as JSON, e.g. \'{"iterative_refinement_enable": true}\'')
+    ap.add_argument("--baseline", metavar="DIR",
+                    help="also time DIR/drise_opt (another commit), interleaved, and print the ratios")
     a = ap.parse_args(argv)
     rng = np.random.default_rng(a.seed)
     data = _datasets(rng, a.reps, a.n, a.l, a.p)
-    sx, sv = MomentSet(0.5, 1.3, 0.4), MomentSet(0.8, 1.1, 0.3)
+    sets = {"this": (MinimaxProblem, MomentSet(0.5, 1.3, 0.4), MomentSet(0.8, 1.1, 0.3))}
+    if a.baseline:
+        base = _load_baseline(a.baseline)
+        from drise_opt_baseline.sdp import MinimaxProblem as BaseProblem  # type: ignore[import-not-found]
+
+        sets["baseline"] = (BaseProblem, base.MomentSet(0.5, 1.3, 0.4), base.MomentSet(0.8, 1.1, 0.3))
     direct = not a.no_direct
-    print(f"n={a.n} l={a.l} p={a.p} reps={a.reps} direct={direct} solver_opts={a.solver_opts}")
-    print(f"sets: x {sx}, v {sv}")
+    load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
+    print(f"n={a.n} l={a.l} p={a.p} reps={a.reps} direct={direct} solver_opts={a.solver_opts} "
+          f"load average (1 min) at start {load}")
+    print(f"sets: x {sets['this'][1]}, v {sets['this'][2]}")
     print("medians in ms; ratio = rebuild / resolve (wall and CPU time)")
-    print(f"{'maxmin':>12} {'cold':>7} {'build':>7} {'first':>7} {'rebuild':>8} {'resolve':>8} "
+    print(f"{'maxmin':>12} {'code':>8} {'cold':>7} {'build':>7} {'first':>7} {'rebuild':>8} {'resolve':>8} "
           f"{'ratio':>6} {'reb_cpu':>8} {'res_cpu':>8} {'ratio':>6} {'solve':>7} {'clarabel':>8}")
     for mode in a.modes:
-        m = bench(mode, data, a.n, a.l, a.p, sx, sv, a.solver_opts, direct)
-        ms = {k: 1e3 * v for k, v in m.items()}
-        print(f"{mode:>12} {ms['cold']:7.2f} {ms['build']:7.2f} {ms['first']:7.2f} "
-              f"{ms['rebuild']:8.2f} {ms['resolve']:8.2f} {m['ratio']:6.1f} "
-              f"{ms['rebuild_cpu']:8.2f} {ms['resolve_cpu']:8.2f} {m['ratio_cpu']:6.1f} "
-              f"{ms['solve']:7.2f} {ms['clarabel']:8.2f}")
+        res = bench(mode, data, a.n, a.l, a.p, sets, a.solver_opts, direct)
+        for name, m in res.items():
+            ms = {k: 1e3 * v for k, v in m.items()}
+            print(f"{mode:>12} {name:>8} {ms['cold']:7.2f} {ms['build']:7.2f} {ms['first']:7.2f} "
+                  f"{ms['rebuild']:8.2f} {ms['resolve']:8.2f} {m['ratio']:6.1f} "
+                  f"{ms['rebuild_cpu']:8.2f} {ms['resolve_cpu']:8.2f} {m['ratio_cpu']:6.1f} "
+                  f"{ms['solve']:7.2f} {ms['clarabel']:8.2f}")
+        if "baseline" in res:
+            t, b = res["this"], res["baseline"]
+            print(f"{mode:>12} this / baseline: resolve {t['resolve'] / b['resolve']:.2f} (CPU "
+                  f"{t['resolve_cpu'] / b['resolve_cpu']:.2f}), clarabel {t['clarabel'] / b['clarabel']:.2f}")
 
 
 if __name__ == "__main__":

@@ -27,8 +27,19 @@ improvement over it. The measurement block is whitened by the nominal innovation
 in units of ``sqrt(theta2)`` (so the sets become ``(theta1 / theta2, 1, theta3 / theta2)`` and
 the optimum is O(1)), and ``W = diag(weights)`` carries the caller's state units (balanced data,
 :class:`~drise_opt.sdp.data.SdpData`). Products of a parameter, a variable and a parameter are
-avoided with auxiliary variables ``Y = Sx (L0^{-1} C)^T``, ``V = Sv L0^{-T}`` and ``U L^T``
-(equality constraints), so the problem is DPP.
+avoided with auxiliary variables ``Y = Sx (L0^{-1} C)^T`` and ``V = Sv L0^{-T}`` (equality
+constraints), so the problem is DPP.
+
+Reduced: the lifted shift moments ``Dx, Dv`` are dropped, with ``Sx >= 0``, ``Sv >= 0`` (implied
+by ``Sx >= theta1^x P``, ``theta1 >= 0``). This is exact for the max-min: the objective depends on
+``Sx, Sv`` only, and from a feasible ``(Sx, Dx, Sv, Dv)`` the point ``(Sx + Dx, 0, Sv + Dv, 0)`` is
+feasible (the same second moments) with an objective at least as large, because the minimum MSE
+over (unbiased) gains is nondecreasing in both covariances (for each gain the MSE is
+``tr(J Sigma J^T)``, monotone in ``Sigma``). Every feasible point of the reduced problem is a real
+member (zero mean shift), so it is not a relaxation. It has 70 instead of 122 variables and 5
+instead of 9 PSD cones at ``n = l = 4, p = 2``, and Clarabel takes about half the time
+(``benchmarks/README.md``, issue 10). Theorem 3 (``Sx = theta2^x P``) is still what the solve
+checks, not what it assumes.
 """
 
 from __future__ import annotations
@@ -57,38 +68,27 @@ class MaxminSolution:
     noise_cov: np.ndarray  #: shape (l, l), least-favourable ``Sigma_v`` (scaled)
 
 
-class _LiftedMomentBlock:
-    """Variables and constraints of one lifted moment set (x with P, or v with R)."""
+class _MomentBlock:
+    """Variables and constraints of one moment set in the max-min SDP (x with P, or v with R).
+
+    Only the centred covariance: ``theta1 N <= Sigma <= theta2 N``. The note's (5.4) also carries
+    the lifted shift moment ``D = L U L^T`` (``U >= 0``, ``tr U <= theta3``) in
+    ``theta1 N <= Sigma + D <= theta2 N``; for the max-min it can be dropped exactly (module
+    docstring, "Reduced"). ``Sigma >= 0`` is implied by ``Sigma >= theta1 N`` (``theta1 >= 0``).
+    """
 
     def __init__(self, d: int, tag: str) -> None:
-        self.L = cp.Parameter((d, d), name=f"L_{tag}")
         # symmetric values, but no ``symmetric=True``: cvxpy would replace attribute-carrying
         # parameters by reduced ones, which the direct re-solve path does not handle
         self.lower = cp.Parameter((d, d), name=f"theta1_{tag}_nominal")
         self.upper = cp.Parameter((d, d), name=f"theta2_{tag}_nominal")
-        self.theta3 = cp.Parameter(nonneg=True, name=f"theta3_{tag}")
         self.S = cp.Variable((d, d), symmetric=True, name=f"Sigma_{tag}")
-        self.U = cp.Variable((d, d), symmetric=True, name=f"U_{tag}")
-        self.V = cp.Variable((d, d), name=f"V_{tag}")  # = U L^T
-        M = self.S + symmetrize_expr(self.L @ self.V)  # lifted second moment about the nominal mean
-        self.constraints = [
-            self.S >> 0,
-            self.U >> 0,
-            self.V == self.U @ self.L.T,
-            cp.trace(self.U) <= self.theta3,
-            M - self.lower >> 0,
-            self.upper - M >> 0,
-        ]
+        self.constraints = [self.S - self.lower >> 0, self.upper - self.S >> 0]
 
-    def values(self, L: np.ndarray, nominal: np.ndarray, ms: MomentSet) -> dict:
+    def values(self, nominal: np.ndarray, ms: MomentSet) -> dict:
         """Parameter values of this block."""
         nominal = symmetrize(nominal)
-        return {
-            self.L: L,
-            self.lower: ms.theta1 * nominal,
-            self.upper: ms.theta2 * nominal,
-            self.theta3: np.array(float(ms.theta3)),
-        }
+        return {self.lower: ms.theta1 * nominal, self.upper: ms.theta2 * nominal}
 
 
 class MaxminSDP:
@@ -128,8 +128,8 @@ class MaxminSDP:
 
     def __init__(self, n: int, l: int, p: int = 0) -> None:
         self.n, self.l, self.p = n, l, p
-        self.x = _LiftedMomentBlock(n, "x")
-        self.v = _LiftedMomentBlock(l, "v")
+        self.x = _MomentBlock(n, "x")
+        self.v = _MomentBlock(l, "v")
         self.E = cp.Variable((n, n), symmetric=True, name="E")
         self.w = cp.Parameter(n, name="state_weights")
         # reference gain K0 (K0 F = G): A0 = I - K0 C, weights of tr W cov(K0)
@@ -192,8 +192,8 @@ class MaxminSDP:
             self.W1: symmetrize(W1),
             self.W2: symmetrize(W2),
         }
-        values.update(self.x.values(data.L_P, data.P, sx))
-        values.update(self.v.values(data.L_R, data.R, sv))
+        values.update(self.x.values(data.P, sx))
+        values.update(self.v.values(data.R, sv))
         if self.p:
             values[self.F] = Li0 @ data.F
         self.values = values
