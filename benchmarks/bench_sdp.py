@@ -20,8 +20,9 @@ turn (interleaved, so that load changes on a shared machine hit both alike):
 It prints medians (ms) of the wall time and of the process CPU time (less sensitive to other
 processes on a shared machine), the ratio ``rebuild / resolve`` of the medians, the part of a
 resolve spent in the solver calls (``solve``: wall time of the attempts, including the
-parameter map) and in Clarabel itself (``clarabel``: Clarabel's own solve time), and ``cold``,
-the very first construct + solve in the process (one sample). ``--no-direct`` re-solves through
+parameter map) and in Clarabel itself (``clarabel``: Clarabel's own solve time), Clarabel's
+iterations of a re-solve (``iters``, both SDPs: independent of the load), and ``cold``, the very
+first construct + solve in the process (one sample). ``--no-direct`` re-solves through
 ``cvxpy.Problem.solve`` (the behaviour before the direct path), for comparison.
 
 ``--baseline DIR`` times a second copy of the package, ``DIR/drise_opt`` (another commit, e.g.
@@ -76,6 +77,19 @@ def _clarabel_time(prob: MinimaxProblem) -> float:
     return total
 
 
+def _clarabel_iterations(prob) -> int:
+    """Clarabel's iterations of the last re-solve, both SDPs (direct path; -1 when unknown)."""
+    total = 0
+    for sdp in (prob._minimax, prob._maxmin):
+        if sdp is None:
+            continue
+        last = getattr(sdp.direct, "last", None)
+        if not (prob.direct and sdp.direct.available and last is not None):
+            return -1
+        total += int(last.iterations)
+    return total
+
+
 def _timed(fn, *args, **kwargs):
     w0, c0 = time.perf_counter(), time.process_time()
     out = fn(*args, **kwargs)
@@ -95,7 +109,7 @@ def _load_baseline(directory: str):
     return mod
 
 
-KEYS = ("build", "first", "rebuild", "rebuild_cpu", "resolve", "resolve_cpu", "solve", "clarabel")
+KEYS = ("build", "first", "rebuild", "rebuild_cpu", "resolve", "resolve_cpu", "solve", "clarabel", "iters")
 
 
 def bench(mode: str, data, n: int, l: int, p: int, sets: dict, opts: dict, direct: bool) -> dict:
@@ -127,6 +141,7 @@ def bench(mode: str, data, n: int, l: int, p: int, sets: dict, opts: dict, direc
             rec["resolve_cpu"].append(cr)
             rec["solve"].append(res.solve_time)
             rec["clarabel"].append(_clarabel_time(prob))
+            rec["iters"].append(_clarabel_iterations(prob))
     out = {}
     for name in names:
         med = {k: float(np.median(v)) for k, v in s[name].items()}
@@ -168,7 +183,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"sets: x {sets['this'][1]}, v {sets['this'][2]}")
     print("medians in ms; ratio = rebuild / resolve (wall and CPU time)")
     print(f"{'maxmin':>12} {'code':>8} {'cold':>7} {'build':>7} {'first':>7} {'rebuild':>8} {'resolve':>8} "
-          f"{'ratio':>6} {'reb_cpu':>8} {'res_cpu':>8} {'ratio':>6} {'solve':>7} {'clarabel':>8}")
+          f"{'ratio':>6} {'reb_cpu':>8} {'res_cpu':>8} {'ratio':>6} {'solve':>7} {'clarabel':>8} {'iters':>5}")
     for mode in a.modes:
         res = bench(mode, data, a.n, a.l, a.p, sets, a.solver_opts, direct)
         for name, m in res.items():
@@ -176,7 +191,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{mode:>12} {name:>8} {ms['cold']:7.2f} {ms['build']:7.2f} {ms['first']:7.2f} "
                   f"{ms['rebuild']:8.2f} {ms['resolve']:8.2f} {m['ratio']:6.1f} "
                   f"{ms['rebuild_cpu']:8.2f} {ms['resolve_cpu']:8.2f} {m['ratio_cpu']:6.1f} "
-                  f"{ms['solve']:7.2f} {ms['clarabel']:8.2f}")
+                  f"{ms['solve']:7.2f} {ms['clarabel']:8.2f} {m['iters']:5.0f}")
         if "baseline" in res:
             t, b = res["this"], res["baseline"]
             print(f"{mode:>12} this / baseline: resolve {t['resolve'] / b['resolve']:.2f} (CPU "

@@ -1,12 +1,12 @@
 """The min-max gain of a joint Gelbrich (2-Wasserstein) ball from the gain's side, by Newton's method.
 
 A second, independent formulation of the one-step problem of a Wasserstein ball around the nominal
-joint covariance ``N`` of ``(x, y)`` (``papers/derivations/wasserstein_kl.md``, note W6): instead of
+joint covariance ``N`` of ``(x, y)`` (``papers/derivations/wasserstein_kl.md``, note U.2): instead of
 the least-favourable covariance (Frank-Wolfe, :func:`~drise_opt.ambiguity.wasserstein.frank_wolfe`,
 or the Gelbrich SDP, whose matrices an interior-point method gives only to ~1e-5), the *gain* is
 the unknown. For a gain ``K`` the error is ``J z`` with ``J = [I, -K]``, ``D = J^T J``, and the
 worst case of its MSE over the ball (mean shifts included) is, by Lagrangian duality of the
-Gelbrich constraint (note W6.1),
+Gelbrich constraint (note U.2),
 
     J(K) = min_{gamma > lambda_max(D)}  f(K, gamma),
     f(K, gamma) = gamma (rho^2 - tr N) + gamma^2 tr((gamma I - D)^{-1} N),

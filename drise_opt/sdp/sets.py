@@ -50,16 +50,21 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import cvxpy as cp
 import numpy as np
 
+from ..ambiguity.kl import KLSet
 from ..ambiguity.protocol import AmbiguitySet, Moments, Nominal
 from ..errors import SolverFailure
 from ..linalg import symmetrize, symmetrize_expr
 from .closed_form import WorstCase, lmmse_gain
+from .kl_polish import kl_largest_trace_kkt
 from .runner import run_problem
+
+if TYPE_CHECKING:
+    from typing_extensions import TypeIs
 
 __all__ = ["SetSolution", "SetsSDP", "SetWorstCase", "largest_trace_member"]
 
@@ -290,7 +295,10 @@ def largest_trace_member(
     ``tr Sigma``. For a :class:`~drise_opt.ambiguity.KLSet` this is Levy & Nikoukhah's tilt
     ``P (I - theta P)^{-1}`` and for a moment set ``theta2 P`` (their closed forms; this SDP is
     the independent check and the answer for a set without one). Solved in units where
-    ``tr P / n = 1``.
+    ``tr P / n = 1``. For a :class:`~drise_opt.ambiguity.KLSet` the SDP's matrix (accurate to
+    ~1e-5) is then polished by Newton on the problem's KKT system
+    (:func:`~drise_opt.sdp.kl_polish.kl_largest_trace_kkt`), whose trace must equal the SDP's
+    optimum to 1e-6 (else :class:`~drise_opt.errors.SolverFailure`, status ``"inconsistent"``).
 
     Parameters
     ----------
@@ -311,4 +319,21 @@ def largest_trace_member(
     S = cp.Variable((n, n), symmetric=True)
     prob = cp.Problem(cp.Maximize(cp.trace(S)), [S >> 0] + list(s.constraints(Moments(S), Nominal(P / c, c))))
     SetsSDP(n, 0, solver=solver, fallback=fallback)._run(prob, "largest-trace member of the set")
-    return symmetrize(np.asarray(S.value, dtype=float) * c)
+    S_sdp = symmetrize(np.asarray(S.value, dtype=float))
+    if _is_own_kl_ball(s) and float(s.tolerance) > 0.0:
+        # the SDP's matrix is good to ~1e-5 only (exponential cones, a flat optimum): polish it by
+        # Newton on the KKT system (sdp/kl_polish.py); its value must match the SDP's optimum
+        S_kkt = kl_largest_trace_kkt(P / c, float(s.tolerance), S_sdp)
+        t_sdp, t_kkt = float(np.trace(S_sdp)), float(np.trace(S_kkt))
+        if abs(t_kkt - t_sdp) > 1e-6 * abs(t_kkt):
+            raise SolverFailure(
+                f"largest-trace member of the KL ball: the KKT polish's trace {t_kkt * c:.10g} differs "
+                f"from the SDP's optimum {t_sdp * c:.10g} by {abs(t_kkt - t_sdp) / abs(t_kkt):.2e} relative",
+                status="inconsistent", solver=solver)
+        S_sdp = S_kkt
+    return symmetrize(S_sdp * c)
+
+
+def _is_own_kl_ball(s: AmbiguitySet) -> TypeIs[KLSet]:
+    """A :class:`~drise_opt.ambiguity.KLSet` described by its own constraints (not a subclass's)."""
+    return isinstance(s, KLSet) and next(k for k in type(s).__mro__ if "constraints" in k.__dict__) is KLSet

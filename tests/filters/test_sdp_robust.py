@@ -158,9 +158,11 @@ def test_w_and_kl_drise_agree_with_the_sdp_filter_along_a_run(seed, kind, param)
         closed = DRISE(sys, x0, P0, state_set=KLSet(param))
         sdp = SDPRobustFilter(sys, x0, P0, prior_set=KLSet(param))
     a, b = closed.run(Y), sdp.run(Y)
-    # The bound, 1e-5, on everything. Measured: KL <= 7.6e-6; Wasserstein <= 5.4e-8 (the
-    # reference's joint-ball gain comes from Newton on the Gelbrich dual, sdp/gelbrich_dual.py, so
-    # what is left is Frank-Wolfe's tolerance; the bare SDP gave 1.8e-5 on a step's gain)
+    # The bound, 1e-5, on everything. The bare SDPs gave up to 1.8e-5 (W, a step's gain)
+    # and 7.6e-6 (KL): interior-point matrices. The references now polish them - the joint ball's
+    # gain by Newton on the Gelbrich dual (sdp/gelbrich_dual.py), the KL ball's largest-trace
+    # member by Newton on its KKT system (sdp/kl_polish.py) - and measure W <= 5.4e-8 (what is
+    # left is Frank-Wolfe's tolerance) and KL <= 7.6e-15
     tol = 1e-5
     for name in ("x", "P", "d", "Pd"):
         assert rel(getattr(b, name), getattr(a, name)) < tol, name
@@ -168,8 +170,8 @@ def test_w_and_kl_drise_agree_with_the_sdp_filter_along_a_run(seed, kind, param)
     for (Ka, Pa), (Kb, Pb) in zip(*_per_step(sys, a, x0, P0, [_kernel(closed), _kernel(sdp)]), strict=True):
         worst_K, worst_P = max(worst_K, rel(Kb, Ka)), max(worst_P, rel(Pb, Pa))
     assert worst_K < tol and worst_P < tol, (worst_K, worst_P)
-    if kind == "W":  # the SDPs alone do not get there: the dual's polish is what is checked
-        assert sdp._params["joint_set"] is not None and worst_K < 1e-6
+    # the SDPs alone do not get there: the polished references are what is checked
+    assert max(worst_K, worst_P) < (1e-6 if kind == "W" else 1e-8), (worst_K, worst_P)
     # and the structure matters: not the plain (state-only) filter on the same record
     plain = (WassersteinKalmanFilter(sys, x0, P0, param) if kind == "W" else KLRobustKalmanFilter(sys, x0, P0, param))
     assert rel(plain.run(Y).x, a.x) > 1e-2
