@@ -152,6 +152,33 @@ def bench(mode: str, data, n: int, l: int, p: int, sets: dict, opts: dict, direc
     return out
 
 
+def accuracy(sets: dict, count: int, seed: int) -> dict:
+    """How far the max-min SDP's value is from Theorem 3 (relative to the min-max value) on
+    ``count`` random instances (``n, l`` in 1..4, any ``p``, ``theta2^x / theta2^v`` up to 1e3),
+    per contender; ``(max, median, misses above 1e-6, failures)``."""
+    rng = np.random.default_rng(seed)
+    errs = {name: [] for name in sets}
+    fails = dict.fromkeys(sets, 0)
+    for k in range(count):
+        n, l = int(rng.integers(1, 5)), int(rng.integers(1, 5))
+        p = int(rng.integers(0, min(n, l) + 1))
+        P, R, C = _spd(rng, n), _spd(rng, l), rng.standard_normal((l, n))
+        G = rng.standard_normal((n, p)) if p else None
+        t2x = 10 ** rng.uniform(0, 3 if k % 2 else 1)
+        px = dict(theta1=rng.uniform(0, 1), theta2=t2x, theta3=rng.uniform(0, 2))
+        pv = dict(theta1=rng.uniform(0, 1), theta2=10 ** rng.uniform(0, 1), theta3=rng.uniform(0, 2))
+        for name, (cls, sx, _) in sets.items():
+            ms = type(sx)
+            try:
+                r = cls(n, l, p, ms(**px), ms(**pv), check_rtol=0.5).solve(P, C, R, G)
+                c = cls(n, l, p, ms(**px), ms(**pv), maxmin="closed_form", check_rtol=0.5).solve(P, C, R, G)
+            except RuntimeError:  # SolverFailure (either package's)
+                fails[name] += 1
+                continue
+            errs[name].append(abs(r.maxmin_value - c.maxmin_value) / abs(r.minimax_value))
+    return {name: (max(e), float(np.median(e)), sum(x > 1e-6 for x in e), fails[name]) for name, e in errs.items()}
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=100)
@@ -167,6 +194,8 @@ def main(argv: list[str] | None = None) -> None:
                     help='extra Clarabel options as JSON, e.g. \'{"iterative_refinement_enable": true}\'')
     ap.add_argument("--baseline", metavar="DIR",
                     help="also time DIR/drise_opt (another commit), interleaved, and print the ratios")
+    ap.add_argument("--accuracy", type=int, default=0, metavar="N",
+                    help="instead of timing: the max-min SDP's miss of Theorem 3 on N random instances")
     a = ap.parse_args(argv)
     rng = np.random.default_rng(a.seed)
     data = _datasets(rng, a.reps, a.n, a.l, a.p)
@@ -176,6 +205,11 @@ def main(argv: list[str] | None = None) -> None:
         from drise_opt_baseline.sdp import MinimaxProblem as BaseProblem  # type: ignore[import-not-found]
 
         sets["baseline"] = (BaseProblem, base.MomentSet(0.5, 1.3, 0.4), base.MomentSet(0.8, 1.1, 0.3))
+    if a.accuracy:
+        print(f"max-min SDP value vs Theorem 3, relative to the min-max value, {a.accuracy} random instances")
+        for name, (mx, med, above, fails) in accuracy(sets, a.accuracy, a.seed).items():
+            print(f"{name:>8}: max {mx:.2e}, median {med:.2e}, above 1e-6: {above}, solver failures: {fails}")
+        return
     direct = not a.no_direct
     load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
     print(f"n={a.n} l={a.l} p={a.p} reps={a.reps} direct={direct} solver_opts={a.solver_opts} "

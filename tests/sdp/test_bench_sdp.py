@@ -13,10 +13,13 @@ def test_sdp_benchmark_runs_with_a_baseline(capsys):
     spec.loader.exec_module(mod)
     try:
         mod.main(["--reps", "3", "--n", "2", "--l", "2", "--p", "1", "--baseline", str(ROOT)])
+        out = capsys.readouterr().out
+        mod.main(["--accuracy", "2", "--baseline", str(ROOT)])
+        acc = capsys.readouterr().out
     finally:
         for name in [m for m in sys.modules if m.startswith("drise_opt_baseline")]:
             del sys.modules[name]
-    out = capsys.readouterr().out
     for row in ("sdp     this", "sdp baseline", "closed_form     this", "this / baseline: resolve"):
         assert row in out
     assert "load average" in out
+    assert "this: max" in acc and "baseline: max" in acc
