@@ -31,6 +31,13 @@ least-favourable posterior at a saddle point). Which problem depends on the sets
 The joint-set saddle is solved with :func:`drise_opt.sdp.solve_minimax` on the nominal joint
 ``[[Pe, Lz], [Lz^T, Szz]]`` written as a prior ``Pe`` and a measurement ``z = C' e + v'`` with
 ``C' = Lz^T Pe^{-1}`` and ``R' = Szz - C' Pe C'^T`` (the Schur complement; the same joint).
+For a Wasserstein (Gelbrich) joint set the SDP's gain is then polished by Newton on the ball's
+one-dimensional Lagrangian dual (:mod:`drise_opt.sdp.gelbrich_dual`), and a KL prior set's
+largest-trace member by Newton on its KKT system (:mod:`drise_opt.sdp.kl_polish`); each polish must
+reproduce the SDP's optimal value, else :class:`~drise_opt.errors.SolverFailure`. The bare
+interior-point moments are good to only ~1e-5 on the boundary of a ball (a value error eps leaves a
+matrix error of order sqrt(eps)); polished, the reference gains are good to ~1e-8
+(``papers/derivations/wasserstein_kl.md``, section U).
 
 It is slow (a few small SDPs per step and trial, ~10-100 ms) and exists as the reference that the
 closed forms and algorithms are checked against along a run. Missing rows are dropped by the
