@@ -19,7 +19,7 @@ def setup():
     return system, mats, Y, U, rng
 
 
-def test_step3_compact_form_equals_algorithm_line9(setup):
+def test_step3_compact_form_equals_algorithm_line10(setup):
     system, mats, Y, U, rng = setup
     A, Q, C, R, G = mats["A"], mats["Q"], mats["C"], mats["R"], mats["G"]
     P = random_spd(rng, 4)
@@ -28,11 +28,11 @@ def test_step3_compact_form_equals_algorithm_line9(setup):
     ie = input_estimate(x_pred, P_pred, Y[0], C, R, G)
     M, Pd = ie.M, ie.Pd
     Pxd = -P @ A.T @ C.T @ M.T  # line 8
-    line9 = (
+    line10 = (
         A @ P @ A.T + Q + G @ Pd @ G.T + A @ Pxd @ G.T + G @ Pxd.T @ A.T
         - G @ M @ C @ Q - Q @ C.T @ M.T @ G.T
     )
-    np.testing.assert_allclose(ie.P_star, line9, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(ie.P_star, line10, rtol=1e-10, atol=1e-12)
     # lines 4-7 literally
     Rt = np.linalg.inv(C @ P_pred @ C.T + R)
     F = C @ G
@@ -42,7 +42,7 @@ def test_step3_compact_form_equals_algorithm_line9(setup):
 
 
 @pytest.mark.parametrize("t2x,t2v", [(1.0, 1.0), (1.3, 1.0), (1.1, 1.05), (1.0, 1.2)])
-def test_S_matches_line11_and_has_documented_rank(setup, t2x, t2v):
+def test_S_matches_line12_and_has_documented_rank(setup, t2x, t2v):
     """The stable evaluation of S_k equals line 12 literally; its rank/definiteness follow theta."""
     system, mats, Y, U, rng = setup
     C, R, G = mats["C"], mats["R"], mats["G"]
