@@ -6,9 +6,9 @@ dataclass or named tuple may document its fields under ``Attributes`` instead), 
 parameters of its public methods defined in drise_opt. In the style of python-control's docstring
 test, with our own parser of the numpydoc sections (no docs dependency needed to run it).
 
-Undocumented parameters that existed when the test was written are listed in ``KNOWN_GAPS``: a
-new gap fails the test, and so does a listed gap that is now documented (remove it from the
-list), so the list can only shrink.
+Undocumented parameters that existed when the test was written were listed in ``KNOWN_GAPS``
+(empty now that all are documented): a new gap fails the test, and so does a listed gap that is
+now documented (remove it from the list), so the list can only shrink.
 """
 
 from __future__ import annotations
@@ -144,102 +144,12 @@ def documented_but_absent() -> set[str]:
 
 
 #: Parameters that were undocumented when this test was written. Document one, then delete it here.
-KNOWN_GAPS: frozenset[str] = frozenset({
-    "drise_opt.models.casadi_model.ModelFunctions(C)",
-    "drise_opt.models.casadi_model.ModelFunctions(F)",
-    "drise_opt.models.casadi_model.ModelFunctions(f)",
-    "drise_opt.models.casadi_model.ModelFunctions(h)",
-    "drise_opt.models.casadi_model.ModelFunctions(jacobians)",
-    "drise_opt.models.casadi_model.ModelJacobians(A)",
-    "drise_opt.models.casadi_model.ModelJacobians(B)",
-    "drise_opt.models.casadi_model.ModelJacobians(G)",
-    "drise_opt.models.discretization.rk4_step(d)",
-    "drise_opt.models.discretization.rk4_step(f)",
-    "drise_opt.models.discretization.rk4_step(h)",
-    "drise_opt.models.discretization.rk4_step(u)",
-    "drise_opt.models.discretization.rk4_step(x)",
-    "drise_opt.sim.closed_loop.ClosedLoopResult.load(path)",
-    "drise_opt.sim.closed_loop.ClosedLoopResult.save(path)",
-    "drise_opt.sim.controllers.ControllerState(index)",
-    "drise_opt.sim.controllers.ControllerState(integral)",
-    "drise_opt.sim.controllers.ControllerState(lateral_integral)",
-    "drise_opt.sim.estimators.EstimateOutput(P)",
-    "drise_opt.sim.estimators.EstimateOutput(Pd)",
-    "drise_opt.sim.estimators.EstimateOutput(d)",
-    "drise_opt.sim.estimators.EstimateOutput(x)",
-    "drise_opt.sim.estimators.Estimator.step(u)",
-    "drise_opt.sim.estimators.Estimator.step(y)",
-    "drise_opt.sim.estimators.MeasurementOnlyEstimator.step(u)",
-    "drise_opt.sim.estimators.MeasurementOnlyEstimator.step(y)",
-    "drise_opt.sim.estimators.TruthEstimator.step(truth)",
-    "drise_opt.sim.estimators.TruthEstimator.step(u)",
-    "drise_opt.sim.estimators.TruthEstimator.step(y)",
-    "drise_opt.sim.noise.SquareWaveInput.sequence(steps)",
-    "drise_opt.sim.plants.KinematicPlant.add_process_noise(w)",
-    "drise_opt.sim.plants.KinematicPlant.add_process_noise(x)",
-    "drise_opt.sim.plants.KinematicPlant.reset(x0)",
-    "drise_opt.sim.plants.KinematicPlant.step(dt)",
-    "drise_opt.sim.plants.KinematicPlant.step(u)",
-    "drise_opt.sim.plants.KinematicPlant.step(x)",
-    "drise_opt.sim.plants.KinematicPlant.to_estimator(x)",
-    "drise_opt.sim.plants.Plant.add_process_noise(w)",
-    "drise_opt.sim.plants.Plant.add_process_noise(x)",
-    "drise_opt.sim.plants.Plant.reset(x0)",
-    "drise_opt.sim.plants.Plant.step(dt)",
-    "drise_opt.sim.plants.Plant.step(u)",
-    "drise_opt.sim.plants.Plant.step(x)",
-    "drise_opt.sim.plants.Plant.to_estimator(x)",
-    "drise_opt.sim.plants.SingleTrackPlant.add_process_noise(w)",
-    "drise_opt.sim.plants.SingleTrackPlant.add_process_noise(x)",
-    "drise_opt.sim.plants.SingleTrackPlant.reset(x0)",
-    "drise_opt.sim.plants.SingleTrackPlant.saturation(u)",
-    "drise_opt.sim.plants.SingleTrackPlant.saturation(x)",
-    "drise_opt.sim.plants.SingleTrackPlant.steering_command(beta)",
-    "drise_opt.sim.plants.SingleTrackPlant.step(dt)",
-    "drise_opt.sim.plants.SingleTrackPlant.step(u)",
-    "drise_opt.sim.plants.SingleTrackPlant.step(x)",
-    "drise_opt.sim.plants.SingleTrackPlant.to_estimator(x)",
-    "drise_opt.sim.plants.SteeringSaturation(accel_applied)",
-    "drise_opt.sim.plants.SteeringSaturation(accel_request)",
-    "drise_opt.sim.plants.SteeringSaturation(delta_command)",
-    "drise_opt.sim.plants.SteeringSaturation(delta_request)",
-    "drise_opt.sim.plants.SteeringSaturation(rate_applied)",
-    "drise_opt.sim.plants.SteeringSaturation(rate_request)",
-    "drise_opt.sim.reference.PathPoint(curvature)",
-    "drise_opt.sim.reference.PathPoint(heading)",
-    "drise_opt.sim.reference.PathPoint(s)",
-    "drise_opt.sim.reference.PathPoint(speed)",
-    "drise_opt.sim.reference.PathPoint(x)",
-    "drise_opt.sim.reference.PathPoint(y)",
-    "drise_opt.sim.reference.Projection(cross_track)",
-    "drise_opt.sim.reference.Projection(curvature)",
-    "drise_opt.sim.reference.Projection(heading)",
-    "drise_opt.sim.reference.Projection(index)",
-    "drise_opt.sim.reference.Projection(s)",
-    "drise_opt.sim.reference.Projection(speed)",
-    "drise_opt.sim.reference.Projection(x)",
-    "drise_opt.sim.reference.Projection(y)",
-    "drise_opt.sim.reference.ReferencePath.cross_track_errors(ahead)",
-    "drise_opt.sim.reference.ReferencePath.cross_track_errors(back)",
-    "drise_opt.sim.reference.ReferencePath.cross_track_errors(xy)",
-    "drise_opt.sim.reference.ReferencePath.initial_state(speed)",
-    "drise_opt.sim.reference.ReferencePath.point_at(s)",
-    "drise_opt.sim.reference.ReferencePath.project(ahead)",
-    "drise_opt.sim.reference.ReferencePath.project(back)",
-    "drise_opt.sim.reference.ReferencePath.project(hint)",
-    "drise_opt.sim.reference.ReferencePath.project(p)",
-    "drise_opt.sim.reference.figure_eight(a_lat_max)",
-    "drise_opt.sim.reference.figure_eight(a_long_max)",
-    "drise_opt.sim.reference.figure_eight(ds)",
-    "drise_opt.sim.reference.figure_eight(size)",
-    "drise_opt.sim.reference.figure_eight(v_max)",
-    "drise_opt.sim.vehicle.steering_from_slip(beta)",
-    "drise_opt.sim.vehicle.steering_from_slip(l_f)",
-    "drise_opt.sim.vehicle.steering_from_slip(l_r)",
-})
+#: Empty since the last gaps (drise_opt.sim and drise_opt.models) were documented: every public
+#: parameter is documented, and a new gap fails ``test_every_public_parameter_is_documented``.
+KNOWN_GAPS: frozenset[str] = frozenset()
 #: The number of known gaps may only go down (354 when this test was written, 107 after the
-#: first round of documentation).
-MAX_KNOWN_GAPS = 91
+#: first round of documentation, 91 after the second, 0 now).
+MAX_KNOWN_GAPS = 0
 
 
 def test_the_parser_reads_numpydoc_parameters():

@@ -66,6 +66,15 @@ class ModelJacobians(NamedTuple):
     """Jacobians of the discrete map ``F(x, u, d)`` at one point (paper eq. (1)).
 
     For a batch, each field gets a leading axis of length ``N``.
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, n) or (N, n, n)
+        ``A_k = dF/dx``, the state matrix of eq. (1).
+    B : ndarray, shape (n, m) or (N, n, m)
+        ``B_k = dF/du``, the known-input matrix (``m = 0`` columns without known input).
+    G : ndarray, shape (n, p) or (N, n, p)
+        ``G_k = dF/dd``, the unknown-input matrix.
     """
 
     A: np.ndarray  #: shape (n, n), dF/dx
@@ -89,6 +98,19 @@ class ModelFunctions(NamedTuple):
     """The ``casadi.Function`` objects of a model, with named inputs and outputs.
 
     Useful to embed the model in a CasADi NLP (for example moving-horizon estimation).
+
+    Attributes
+    ----------
+    f : casadi.Function
+        ``(x, u, d) -> xdot``, the continuous dynamics.
+    F : casadi.Function
+        ``(x, u, d) -> x_next``, the discrete map (the chosen scheme over one ``dt``).
+    jacobians : casadi.Function
+        ``(x, u, d) -> (A, B, G)``, the Jacobians of ``F``.
+    h : casadi.Function
+        ``x -> y``, the output map.
+    C : casadi.Function
+        ``x -> C``, the output Jacobian ``dh/dx``.
     """
 
     f: ca.Function  #: (x, u, d) -> (xdot), continuous dynamics

@@ -52,7 +52,21 @@ def rk4_step(f: Dynamics, x: ca.SX, u: ca.SX, d: ca.SX, h: float) -> ca.SX:
     ``x_next = x + h (k1 + 2 k2 + 2 k3 + k4) / 6``. For a linear system ``x' = A x`` this is the
     degree-4 Taylor polynomial of ``exp(A h)``.
 
-    Parameters and return value as in :func:`euler_step`.
+    Parameters
+    ----------
+    f : callable
+        Continuous dynamics on CasADi symbols, returning shape (n, 1).
+    x : casadi.SX, shape (n, 1)
+    u : casadi.SX, shape (m, 1)
+        Held constant over the step.
+    d : casadi.SX, shape (p, 1)
+        Held constant over the step.
+    h : float
+        Step length (> 0).
+
+    Returns
+    -------
+    casadi.SX, shape (n, 1)
     """
     k1 = f(x, u, d)
     k2 = f(x + (h / 2.0) * k1, u, d)

@@ -111,14 +111,26 @@ class ClosedLoopResult:
         return out
 
     def save(self, path: str | Path) -> None:
-        """Write the result to an ``.npz`` file (``numpy.savez``)."""
+        """Write the result to an ``.npz`` file (``numpy.savez``).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            Destination file; ``numpy.savez`` appends ``.npz`` when the name has no such suffix.
+        """
         d = self.to_dict()
         d["dt"] = np.array(d["dt"])
         np.savez(path, **d)
 
     @classmethod
     def load(cls, path: str | Path) -> ClosedLoopResult:
-        """Read a result written by :meth:`save`."""
+        """Read a result written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            An ``.npz`` file written by :meth:`save` (the shapes are checked again on reading).
+        """
         with np.load(path) as z:
             return cls(dt=float(z["dt"]), **{name: z[name] for name in _ARRAYS})
 

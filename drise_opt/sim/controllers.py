@@ -31,9 +31,15 @@ _DELTA_MAX_BMW = 1.066
 class ControllerState(NamedTuple):
     """Memory of :class:`PurePursuitPI` between calls.
 
-    ``index`` is the nearest path sample at the previous call (``None`` before the first call:
-    then the whole path is searched); ``integral`` is the integral of the speed error [m];
-    ``lateral_integral`` the integral of the cross-track error [m s].
+    Attributes
+    ----------
+    index : int or None
+        Nearest path sample at the previous call, the next projection's ``hint``; ``None``
+        (default) before the first call: then the whole path is searched.
+    integral : float
+        Integral of the speed error ``I`` [m]; default 0.
+    lateral_integral : float
+        Integral of the cross-track error ``J`` [m s]; default 0.
     """
 
     index: int | None = None  # type: ignore[assignment]  # a field named like tuple.index (public API)

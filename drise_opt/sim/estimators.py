@@ -29,11 +29,36 @@ class Estimator(Protocol):
     """Anything with ``step(y, u)`` returning an object with ``.x`` (see the module docstring)."""
 
     def step(self, y: np.ndarray, u: np.ndarray) -> Any:
-        """Estimate at time k from ``y_k`` (shape (l,)) and ``u_{k-1}`` (shape (2,))."""
+        """Estimate at time k from ``y_k`` and ``u_{k-1}``.
+
+        Parameters
+        ----------
+        y : ndarray, shape (l,)
+            Measurement ``y_k`` (``l = 4``, ``[p_x, p_y, psi, v]``, in the closed loop).
+        u : ndarray, shape (2,)
+            Known control applied at the previous step, ``u_{k-1} = [beta, a]``.
+
+        Returns
+        -------
+        object
+            With ``.x`` of shape (n,) and optionally ``.d``, ``.P``, ``.Pd`` (module docstring).
+        """
 
 
 class EstimateOutput(NamedTuple):
-    """Minimal estimator output: ``x`` (n,), optional ``d`` (p,), ``P`` (n, n), ``Pd`` (p, p)."""
+    """Minimal estimator output (the fields :func:`~drise_opt.sim.closed_loop.simulate` reads).
+
+    Attributes
+    ----------
+    x : ndarray, shape (n,)
+        State estimate ``x_hat_k``.
+    d : ndarray, shape (p,), optional
+        Estimate of the unknown input ``d_{k-1}``; default None (not provided).
+    P : ndarray, shape (n, n), optional
+        Error covariance of ``x``; default None.
+    Pd : ndarray, shape (p, p), optional
+        Error covariance of ``d``; default None.
+    """
 
     x: np.ndarray
     d: np.ndarray | None = None
@@ -72,7 +97,20 @@ class MeasurementOnlyEstimator:
         object.__setattr__(self, "_C_pinv", pinv)
 
     def step(self, y: ArrayLike, u: ArrayLike) -> EstimateOutput:
-        """``C^+ y``, shape (n,); ``u`` is ignored."""
+        """``C^+ y``, shape (n,).
+
+        Parameters
+        ----------
+        y : array_like, shape (l,)
+            Measurement ``y_k``; ``l`` is the number of rows of ``C``.
+        u : array_like
+            The previous control; ignored (the estimator has no model).
+
+        Returns
+        -------
+        EstimateOutput
+            ``x = C^+ y``; no ``d``, ``P`` or ``Pd``.
+        """
         y = np.asarray(y, dtype=float)
         if y.shape != (self.C.shape[0],):
             raise DimensionError(f"y must have shape ({self.C.shape[0]},), got {y.shape}")
@@ -85,5 +123,21 @@ class TruthEstimator:
     wants_truth: ClassVar[bool] = True
 
     def step(self, y: ArrayLike, u: ArrayLike, *, truth: ArrayLike) -> EstimateOutput:
-        """A copy of ``truth`` (shape (4,)); ``y`` and ``u`` are ignored."""
+        """A copy of ``truth``.
+
+        Parameters
+        ----------
+        y : array_like
+            The measurement; ignored.
+        u : array_like
+            The previous control; ignored.
+        truth : array_like, shape (4,)
+            The true state ``x_k`` in estimator coordinates ``[p_x, p_y, psi, v]``, passed by the
+            closed loop because ``wants_truth`` is True.
+
+        Returns
+        -------
+        EstimateOutput
+            ``x`` a float copy of ``truth``; no ``d``, ``P`` or ``Pd``.
+        """
         return EstimateOutput(np.array(truth, dtype=float))

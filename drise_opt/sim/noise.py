@@ -82,7 +82,18 @@ class SquareWaveInput:
         return np.sign(np.sin(self.omega * k)) * np.asarray(self.amplitude)
 
     def sequence(self, steps: int) -> np.ndarray:
-        """``d_0 .. d_{steps-1}``, shape (steps, 2): the same values as calling it per step, at once."""
+        """``d_0 .. d_{steps-1}`` at once: the same values as calling it per step.
+
+        Parameters
+        ----------
+        steps : int
+            Number of steps ``T >= 1``.
+
+        Returns
+        -------
+        ndarray, shape (steps, 2)
+            Row ``k`` is ``d_k``.
+        """
         k = np.arange(positive_int("steps", steps))
         return np.sign(np.sin(self.omega * k))[:, None] * np.asarray(self.amplitude)[None, :]
 

@@ -52,17 +52,47 @@ class Plant(Protocol):
     n_state: int
 
     def reset(self, x0: ArrayLike) -> np.ndarray:
-        """Initial plant state, shape (n_state,), from ``x0`` of shape (4,) (estimator
-        coordinates) or (n_state,) (a full plant state, returned as a copy)."""
+        """Initial plant state, shape (n_state,).
+
+        Parameters
+        ----------
+        x0 : array_like, shape (4,) or (n_state,)
+            Estimator coordinates ``[p_x, p_y, psi, v]``, or a full plant state (returned as a
+            copy).
+        """
 
     def step(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        """Plant state after ``dt`` seconds with ``u`` (shape (2,), ``u + d``) held constant."""
+        """Plant state after ``dt`` seconds with ``u`` held constant.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_state,)
+            Plant state at the start of the step.
+        u : ndarray, shape (2,)
+            Applied ``[beta, a]`` [rad, m/s^2], the known control plus the unknown input ``u + d``.
+        dt : float
+            Step length [s], ``> 0``.
+        """
 
     def to_estimator(self, x: np.ndarray) -> np.ndarray:
-        """Estimator coordinates ``[p_x, p_y, psi, v]``, shape (4,), of a plant state."""
+        """Estimator coordinates ``[p_x, p_y, psi, v]``, shape (4,), of a plant state.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_state,)
+            Plant state.
+        """
 
     def add_process_noise(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """Plant state with ``w`` (shape (4,), estimator coordinates) added."""
+        """Plant state with the process noise ``w`` added.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_state,)
+            Plant state.
+        w : ndarray, shape (4,)
+            Noise in estimator coordinates ``[p_x, p_y, psi, v]``.
+        """
 
 
 def _check_method(method: str) -> str:
@@ -188,11 +218,36 @@ class KinematicPlant:
         positive_int("rk4_substeps", self.rk4_substeps)
 
     def reset(self, x0: ArrayLike) -> np.ndarray:
-        """Initial state: a copy of ``x0``, shape (4,) ``[p_x, p_y, psi, v]``."""
+        """Initial state: a float copy of ``x0``.
+
+        Parameters
+        ----------
+        x0 : array_like, shape (4,)
+            ``[p_x, p_y, psi, v]`` [m, m, rad, m/s], finite.
+        """
         return vector("x0", x0, 4).copy()
 
     def step(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        """State after ``dt`` with ``u = [beta, a]`` (shape (2,)) held constant (zero-order hold)."""
+        """State after ``dt`` with ``u`` held constant (zero-order hold).
+
+        Parameters
+        ----------
+        x : ndarray, shape (4,)
+            ``[p_x, p_y, psi, v]`` at the start of the step.
+        u : ndarray, shape (2,)
+            ``[beta, a]`` [rad, m/s^2], including the unknown input.
+        dt : float
+            Step length [s], ``> 0``.
+
+        Returns
+        -------
+        ndarray, shape (4,)
+
+        Raises
+        ------
+        NumericalError
+            If the integration fails or the state becomes non-finite.
+        """
         x = vector("x", x, 4)
         u = vector("u", u, 2)
         dt = positive("dt", dt)
@@ -205,18 +260,49 @@ class KinematicPlant:
         )
 
     def to_estimator(self, x: np.ndarray) -> np.ndarray:
-        """Identity map (the plant state is already ``[p_x, p_y, psi, v]``), returned as a copy."""
+        """Identity map (the plant state is already ``[p_x, p_y, psi, v]``), returned as a copy.
+
+        Parameters
+        ----------
+        x : ndarray, shape (4,)
+            Plant state.
+        """
         return vector("x", x, 4).copy()
 
     def add_process_noise(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """``x + w`` with ``w`` of shape (4,)."""
+        """``x + w``.
+
+        Parameters
+        ----------
+        x : ndarray, shape (4,)
+            Plant state ``[p_x, p_y, psi, v]``.
+        w : ndarray, shape (4,)
+            Process noise in the same coordinates.
+        """
         return vector("x", x, 4) + vector("w", w, 4)
 
 
 class SteeringSaturation(NamedTuple):
     """How :class:`SingleTrackPlant` saturates a command at a state (for diagnostics).
 
-    All angles in rad, rates in rad/s, accelerations in m/s^2.
+    All angles in rad, rates in rad/s, accelerations in m/s^2; the steps are those of the class
+    docstring of :class:`SingleTrackPlant`.
+
+    Attributes
+    ----------
+    delta_request : float
+        Steering angle that realises the commanded ``beta``, before clipping (step 1).
+    delta_command : float
+        ``delta_request`` clipped to the steering-angle limits (step 2).
+    rate_request : float
+        Servo rate ``k_delta * (delta_command - delta)`` at the plant's steering angle ``delta``.
+    rate_applied : float
+        The rate after the servo's rate limits and commonroad's steering constraints (steps 3-4).
+    accel_request : float
+        The commanded longitudinal acceleration.
+    accel_applied : float
+        After commonroad's acceleration constraints at this speed and, without ``allow_reverse``,
+        the stop rule (steps 4-5).
     """
 
     delta_request: float  #: steering angle that realises the commanded beta, before clipping
@@ -341,9 +427,12 @@ class SingleTrackPlant:
     def reset(self, x0: ArrayLike) -> np.ndarray:
         """Initial plant state, shape (7,).
 
-        ``x0`` of shape (4,) ``[p_x, p_y, psi, v]`` gives straight, steady driving
-        ``[p_x, p_y, 0, v, psi, 0, 0]`` (no steering, yaw rate or slip); ``x0`` of shape (7,) is
-        taken as a full commonroad state.
+        Parameters
+        ----------
+        x0 : array_like, shape (4,) or (7,)
+            ``[p_x, p_y, psi, v]`` gives straight, steady driving ``[p_x, p_y, 0, v, psi, 0, 0]``
+            (no steering, yaw rate or slip); shape (7,) is taken as a full commonroad state
+            (copied).
         """
         a = np.asarray(x0, dtype=float)
         if a.shape == (7,):
@@ -354,7 +443,13 @@ class SingleTrackPlant:
         return np.array([a[0], a[1], 0.0, a[3], a[2], 0.0, 0.0])
 
     def steering_command(self, beta: float) -> float:
-        """Steering-angle command for slip angle ``beta`` (steps 1 and 2 of the class docstring)."""
+        """Steering-angle command [rad] for a slip angle (steps 1 and 2 of the class docstring).
+
+        Parameters
+        ----------
+        beta : float
+            Commanded kinematic slip angle [rad].
+        """
         st = self.params.steering
         delta = float(steering_from_slip(beta, self.l_f, self.l_r))
         return min(max(delta, float(st.min)), float(st.max))
@@ -376,7 +471,27 @@ class SingleTrackPlant:
         return self.k_delta + 2.0 * max(a_beta, a_yaw)
 
     def step(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        """Plant state after ``dt`` with ``u = [beta, a]`` (shape (2,)) held constant."""
+        """Plant state after ``dt`` with ``u`` held constant.
+
+        Parameters
+        ----------
+        x : ndarray, shape (7,)
+            commonroad state at the start of the step (class docstring).
+        u : ndarray, shape (2,)
+            ``[beta, a]`` [rad, m/s^2], including the unknown input; saturated as in steps 1-5.
+        dt : float
+            Step length [s], ``> 0``.
+
+        Returns
+        -------
+        ndarray, shape (7,)
+
+        Raises
+        ------
+        NumericalError
+            If the integration fails, the state becomes non-finite or ``|psi_dot|`` exceeds
+            ``max_yaw_rate``.
+        """
         from vehiclemodels.vehicle_dynamics_st import vehicle_dynamics_st
 
         x = vector("x", x, 7)
@@ -409,7 +524,13 @@ class SingleTrackPlant:
         return x_next
 
     def to_estimator(self, x: np.ndarray) -> np.ndarray:
-        """``[p_x, p_y, psi, v]`` = commonroad state entries ``[0, 1, 4, 3]``, shape (4,)."""
+        """``[p_x, p_y, psi, v]`` = commonroad state entries ``[0, 1, 4, 3]``, shape (4,).
+
+        Parameters
+        ----------
+        x : ndarray, shape (7,)
+            Plant state.
+        """
         x = vector("x", x, 7)
         return x[[0, 1, 4, 3]].copy()
 
@@ -418,6 +539,13 @@ class SingleTrackPlant:
 
         Steering angle, yaw rate and dynamic slip angle are left unchanged (the noise acts on the
         estimator's coordinates only, as in the paper's model ``x_{k+1} = f(x_k, u_k + d_k) + w_k``).
+
+        Parameters
+        ----------
+        x : ndarray, shape (7,)
+            Plant state (not modified; a copy is returned).
+        w : ndarray, shape (4,)
+            Process noise in estimator coordinates.
         """
         x = vector("x", x, 7).copy()
         w = vector("w", w, 4)
@@ -426,7 +554,19 @@ class SingleTrackPlant:
 
     # -- diagnostics --------------------------------------------------------------------------
     def saturation(self, x: np.ndarray, u: np.ndarray) -> SteeringSaturation:
-        """How the command ``u`` (shape (2,)) is saturated at plant state ``x`` (shape (7,))."""
+        """How a command is saturated at a plant state.
+
+        Parameters
+        ----------
+        x : ndarray, shape (7,)
+            Plant state; its steering angle and speed decide the rate and acceleration limits.
+        u : ndarray, shape (2,)
+            Command ``[beta, a]`` [rad, m/s^2].
+
+        Returns
+        -------
+        SteeringSaturation
+        """
         from vehiclemodels.utils.acceleration_constraints import acceleration_constraints
         from vehiclemodels.utils.steering_constraints import steering_constraints
 

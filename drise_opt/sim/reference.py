@@ -38,7 +38,21 @@ __all__ = [
 
 
 class PathPoint(NamedTuple):
-    """A point of the path at arc length ``s`` (all floats)."""
+    """A point of the path at arc length ``s`` (all floats).
+
+    Attributes
+    ----------
+    s : float
+        Arc length [m] (wrapped into one lap for a closed path, clamped for an open one).
+    x, y : float
+        Position [m].
+    heading : float
+        Tangent direction [rad] (unwrapped, as the path's samples).
+    curvature : float
+        Signed curvature [1/m], positive turning left.
+    speed : float
+        Target speed [m/s].
+    """
 
     s: float
     x: float
@@ -51,8 +65,23 @@ class PathPoint(NamedTuple):
 class Projection(NamedTuple):
     """Closest point of the path to a query position.
 
-    ``cross_track`` is the signed lateral distance of the query from the path [m], positive to the
-    LEFT of the direction of travel; ``index`` the nearest sample (use it as the next ``hint``).
+    Attributes
+    ----------
+    index : int
+        Nearest path sample to the query (use it as the next ``hint``).
+    s : float
+        Arc length of the closest point [m].
+    x, y : float
+        Position of the closest point [m].
+    heading : float
+        Tangent direction there [rad].
+    curvature : float
+        Signed curvature there [1/m].
+    speed : float
+        Target speed there [m/s].
+    cross_track : float
+        Signed lateral distance of the query from the path [m], positive to the LEFT of the
+        direction of travel.
     """
 
     index: int  # type: ignore[assignment]  # a field named like tuple.index (public API)
@@ -144,7 +173,18 @@ class ReferencePath:
         return float(min(max(s, 0.0), self.length))
 
     def point_at(self, s: float) -> PathPoint:
-        """Linearly interpolated path point at arc length ``s`` (wrapped or clamped)."""
+        """Linearly interpolated path point at an arc length.
+
+        Parameters
+        ----------
+        s : float
+            Arc length [m]; wrapped into ``[0, length)`` on a closed path, clamped to
+            ``[0, length]`` on an open one.
+
+        Returns
+        -------
+        PathPoint
+        """
         s = self._wrap_s(real("s", s))
         i = min(int(s // self.ds), self.n - 1)
         if not self.closed and i == self.n - 1:
@@ -167,7 +207,14 @@ class ReferencePath:
     def initial_state(self, speed: float | None = None) -> np.ndarray:
         """Estimator-coordinate state at the start of the path, ``[x_0, y_0, heading_0, v]``.
 
-        ``speed`` defaults to the target speed at ``s = 0``. Returns shape (4,).
+        Parameters
+        ----------
+        speed : float, optional
+            Initial speed ``v`` [m/s]; default the target speed at ``s = 0``.
+
+        Returns
+        -------
+        ndarray, shape (4,)
         """
         v = float(self.speed[0]) if speed is None else real("speed", speed)
         return np.array([self.x[0], self.y[0], self.heading[0], v])
@@ -187,6 +234,21 @@ class ReferencePath:
         within ``[s_hint - back, s_hint + ahead]`` (wrapping for closed paths) -- this keeps the
         progress along self-crossing paths. The nearest sample is refined by orthogonal projection
         onto its two adjacent segments.
+
+        Parameters
+        ----------
+        p : array_like, shape (2,)
+            Query position ``(x, y)`` [m].
+        hint : int, optional
+            A sample index in ``[0, N - 1]``, usually the previous projection's ``index``; default
+            None: every sample is searched.
+        back, ahead : float
+            Arc length [m] searched behind and ahead of the ``hint`` sample, ``>= 0``; defaults
+            10 and 30 m. Unused without ``hint``.
+
+        Returns
+        -------
+        Projection
         """
         p = np.asarray(p, dtype=float)
         if p.shape != (2,):
@@ -228,10 +290,22 @@ class ReferencePath:
         return Projection(i, pt.s, pt.x, pt.y, pt.heading, pt.curvature, pt.speed, float(cte))
 
     def cross_track_errors(self, xy: ArrayLike, *, back: float = 10.0, ahead: float = 30.0) -> np.ndarray:
-        """Signed cross-track errors of a trajectory, shape (T,), from positions of shape (T, 2).
+        """Signed cross-track errors of a trajectory.
 
         The first position is projected globally, each next one with the previous nearest sample
-        as ``hint``.
+        as ``hint`` (:meth:`project`).
+
+        Parameters
+        ----------
+        xy : array_like, shape (T, 2)
+            Positions [m] in time order.
+        back, ahead : float
+            The search window of :meth:`project` [m]; defaults 10 and 30 m.
+
+        Returns
+        -------
+        ndarray, shape (T,)
+            Cross-track errors [m], positive left of the path.
         """
         xy = np.asarray(xy, dtype=float)
         if xy.ndim != 2 or xy.shape[1] != 2:
@@ -432,6 +506,20 @@ def figure_eight(
     uniformly in arc length. It crosses itself at the origin; query it with ``hint``.
 
     It starts at the crossing heading up-right (``t = 0``) and is about ``6.1 A`` long.
+
+    Parameters
+    ----------
+    size : float
+        ``A`` [m], half the width of the figure (``> 0``); default 60.
+    ds : float
+        Requested sample spacing [m]; the spacing used is the nearest that divides the length.
+    v_max, a_lat_max, a_long_max : float
+        Passed to :func:`speed_profile` [m/s, m/s^2, m/s^2].
+
+    Returns
+    -------
+    ReferencePath
+        A closed path.
     """
     A = positive("size", size)
     ds = positive("ds", ds)

@@ -60,6 +60,20 @@ def steering_from_slip(beta: ArrayLike, l_f: float = L_F, l_r: float = L_R) -> n
     after clipping ``|beta| <= pi/2 - 1e-9`` so that ``tan`` does not change sign (``|delta|`` then
     approaches ``pi / 2``); any steering-angle limit is applied by the caller.
 
+    Parameters
+    ----------
+    beta : array_like
+        Kinematic slip angle(s) at the centre of gravity [rad], any shape.
+    l_f : float
+        Centre of gravity to front axle [m]; default :data:`L_F` (BMW 320i).
+    l_r : float
+        Centre of gravity to rear axle [m]; default :data:`L_R` (BMW 320i).
+
+    Returns
+    -------
+    ndarray
+        Front steering angle(s) ``delta`` [rad], the shape of ``beta``.
+
     Examples
     --------
     >>> from drise_opt.models import steering_to_slip
