@@ -9,6 +9,7 @@ The lower bounds are tested by ``.ci/min-versions`` (outcome in ``.ci/README.md`
 import importlib.metadata as md
 import os
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -16,7 +17,7 @@ from packaging.requirements import Requirement
 from packaging.version import Version
 
 ROOT = Path(__file__).resolve().parents[1]
-tomllib = pytest.importorskip("tomllib")
+tomllib = pytest.importorskip("tomllib" if sys.version_info >= (3, 11) else "tomli")  # as experiments/config.py
 
 
 def _deps() -> dict[str, Requirement]:
@@ -33,6 +34,8 @@ def _lower(req: Requirement) -> Version:
 def test_every_runtime_dependency_has_a_lower_bound_that_is_installed():
     for name, req in _deps().items():
         assert _lower(req), name
+        if req.marker is not None and not req.marker.evaluate():
+            continue  # not required on this interpreter (tomli below Python 3.11)
         installed = md.version(name)
         assert req.specifier.contains(installed, prereleases=True), f"{name} {installed} not in {req}"
 
@@ -65,3 +68,17 @@ def test_min_versions_script_exists_and_is_not_part_of_ci_run():
     text = script.read_text()
     assert "-c " in text and 'pip install' in text and "pytest" in text
     assert "min-versions" not in re.sub(r"#.*", "", (ROOT / ".ci" / "run").read_text())
+
+
+def test_the_toml_reader_is_declared_where_the_standard_library_lacks_it():
+    """``load_sweep_config`` reads TOML with tomllib from Python 3.11 on and with tomli before
+    (``requires-python >= 3.10``): tomli is a dependency exactly where tomllib is missing."""
+    req = _deps()["tomli"]
+    assert _lower(req) >= Version("2.0.0")  # loads() of str and TOMLDecodeError, as tomllib's
+    assert req.marker is not None
+    for version, needed in (("3.10", True), ("3.11", False), ("3.12", False), ("3.13", False)):
+        assert req.marker.evaluate({"python_version": version}) is needed, version
+    import importlib
+
+    reader = importlib.import_module("tomli" if req.marker.evaluate() else "tomllib")
+    assert reader.loads("a = [1, 2]") == {"a": [1, 2]}
