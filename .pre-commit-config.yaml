@@ -9,7 +9,7 @@ repos:
         entry: ruff check
         language: system
         types: [python]
-        files: ^(drise_opt|tests|benchmarks)/
+        files: ^(drise_opt|tests|benchmarks|papers|notebooks)/
       - id: mypy
         name: mypy drise_opt
         entry: mypy drise_opt

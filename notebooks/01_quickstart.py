@@ -33,8 +33,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import drise_opt as do
-from drise_opt.plotting import plot_covariance_traces, plot_input_errors, plot_state_errors
 from drise_opt.experiments.linear import LinearScenario, linear_target, simulate_linear
+from drise_opt.plotting import plot_covariance_traces, plot_input_errors, plot_state_errors
 
 FAST = os.environ.get("DRISE_FAST") == "1"
 sc = LinearScenario(steps=120 if FAST else 600)

@@ -30,10 +30,10 @@ import os
 import matplotlib.pyplot as plt
 import numpy as np
 
-from drise_opt.models import kinematic_bicycle
 from drise_opt.experiments import run
 from drise_opt.experiments.vehicle import PAPER_Q, PAPER_R, VehicleExperiment
 from drise_opt.experiments.vehicle_report import format_table, make_figures
+from drise_opt.models import kinematic_bicycle
 
 FAST = os.environ.get("DRISE_FAST") == "1"
 

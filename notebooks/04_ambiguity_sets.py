@@ -164,8 +164,8 @@ x0, P0 = np.zeros(4), np.diag([1.0, 1.0, 0.1, 0.1])
 n_filter = 5 if FAST else 40
 plain = do.KalmanFilter(system, x0, P0).run(Y[:n_filter])
 robust = do.SDPRobustFilter(system, x0, P0, state_set=SpectralTraceSet()).run(Y[:n_filter])
-print("trace of P, last step: KF %.4f, SDP filter with the new set %.4f"
-      % (np.trace(plain.P[-1]), np.trace(robust.P[-1])))
+print(f"trace of P, last step: KF {np.trace(plain.P[-1]):.4f}, SDP filter with the new set "
+      f"{np.trace(robust.P[-1]):.4f}")
 dre = do.DRE(system, x0, P0, do.MomentSet(theta2=1.5))
 v = verify_run(system, x0, P0, Y[:n_filter], method=dre, state_set=SpectralTraceSet(), every=1)
 print(v.format())

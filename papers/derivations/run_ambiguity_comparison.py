@@ -22,9 +22,9 @@ from dataclasses import replace
 import numpy as np
 
 from drise_opt import DRE, Contamination, KalmanFilter, MomentSet
+from drise_opt.experiments.linear import LinearScenario, linear_target, simulate_linear
 from drise_opt.filters.kl import KLRobustKalmanFilter
 from drise_opt.filters.wasserstein import WassersteinKalmanFilter
-from drise_opt.experiments.linear import LinearScenario, linear_target, simulate_linear
 
 ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 ap.add_argument("--runs", type=int, default=5)

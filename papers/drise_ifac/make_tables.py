@@ -70,14 +70,14 @@ def _paired(per: dict, a: str, b: str, key: str = "rmse_x") -> str:
     if not ok.any():
         return "-"
     diff = da[key][ok] - db[key][ok]
-    mean, half, n = mean_ci95(diff)
+    mean, half, _ = mean_ci95(diff)
     digits = _digits(half)
     sign = "**" if math.isfinite(half) and abs(mean) > half else ""
     return f"{sign}{mean:+.{digits}f} ± {half:.{digits}f}{sign}"
 
 
 def _load(folder: Path) -> tuple[int, dict]:
-    cfg, _, per = load_experiment(folder)
+    _, _, per = load_experiment(folder)
     runs = {v["run"].size for v in per.values()}.pop()
     return runs, per
 
@@ -87,8 +87,8 @@ def main() -> None:
     loaded = {k: _load(v) for k, v in SETTINGS.items()}
     runs = sorted({r for r, _ in loaded.values()})
     out.append(f"## Our table beside the paper's Table 1 ({'/'.join(map(str, runs))} runs per setting)\n")
-    out.append("| method | paper RMSE(x) | paper RMSE(d) | " + " | ".join(f"ours, `{k}`" if k != "default" else "ours, default"
-                                                          for k in SETTINGS) + " |")
+    ours = " | ".join(f"ours, `{k}`" if k != "default" else "ours, default" for k in SETTINGS)
+    out.append("| method | paper RMSE(x) | paper RMSE(d) | " + ours + " |")
     out.append("|---|---|---|" + "---|" * len(SETTINGS))
     paper = {"DRISE": ("14.21", "7.48"), "ISE": ("29.30", "8.40"), "DRE": ("47.37", "–"), "KF": ("69.23", "–"),
              "measurement only": ("–", "–")}
@@ -147,7 +147,8 @@ def main() -> None:
             f = d["failed"]
             steps = d["failed_step"][f]
             span = f"{int(steps.min())}-{int(steps.max())}" if f.any() else "-"
-            kinds = sorted({"spun out (yaw rate above 20 rad/s)" if "spun out" in r else r[:80] for r in d["reason"][f]})
+            kinds = sorted({"spun out (yaw rate above 20 rad/s)" if "spun out" in r else r[:80]
+                            for r in d["reason"][f]})
             out.append(f"| {m} | {int(f.sum())} of {runs} | {span} | {'; '.join(kinds) or '-'} |")
     print("\n".join(out))
 
