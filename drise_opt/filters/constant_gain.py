@@ -40,7 +40,7 @@ from ..ambiguity.contamination import huber_psi
 from ..errors import NumericalError, ParameterRangeError
 from ..linalg import RANK_RTOL, mT, mv, psd_factor, symmetrize
 from .common import StepMatrices, at_step, vec
-from .engine import ON_FAILURE, FilterKernel, run_batch
+from .engine import FilterKernel
 from .estimators import Estimator
 from .ise import input_estimate
 from .result import RESULT_FIELDS, EstimationResult, StepOutput
@@ -324,21 +324,10 @@ class SteadyState(Estimator):
             raise ParameterRangeError(
                 f"backend must be one of {SS_BACKENDS} for a constant-gain filter, got {backend!r}"
             )
-        Yb, Ub, B = self._records(Y, U)
-        batched = self.batch_size is not None or np.ndim(Y) == 3
-        if on_failure is None:
-            on_failure = "record" if batched else "raise"
-        if on_failure not in ON_FAILURE:
-            raise ParameterRangeError(f"on_failure must be one of {ON_FAILURE}, got {on_failure!r}")
-        keep_t = RESULT_FIELDS if keep is None else tuple(keep)
-        if isinstance(keep, str) or any(f not in RESULT_FIELDS for f in keep_t):
-            raise ParameterRangeError(f"keep must be a sequence of field names from {RESULT_FIELDS}, got {keep!r}")
-        x0 = np.broadcast_to(self._x0b, (B, self._x0b.shape[1]))
-        if backend == "auto" and not np.isnan(Yb).any():
-            return self._run_constant(Yb, Ub, np.array(x0), keep_t, on_failure == "record", batched)
-        return run_batch(self._kernel, self._predictor(Yb.shape[1]), x0, self._P0b, Yb, Ub, self._params,
-                         method=self.method, p=self.p, keep=keep_t, on_failure=on_failure, progress=progress,
-                         aux0=None, batched=batched)
+        r = self._run_inputs(Y, U, keep, on_failure)
+        if backend == "auto" and not np.isnan(r.Y).any():
+            return self._run_constant(r.Y, r.U, np.array(r.x0), r.keep, r.on_failure == "record", r.batched)
+        return self._run_engine(r, progress)
 
     def _run_constant(self, Y: np.ndarray, U: np.ndarray | None, x0: np.ndarray, keep: Sequence[str],
                       record: bool, batched: bool) -> EstimationResult:

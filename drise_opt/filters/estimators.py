@@ -13,7 +13,7 @@ is ``y_{i+1}``; row ``i`` of the result is ``x_hat_{i+1}, P_{i+1}, d_hat_i, P^d_
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -52,6 +52,18 @@ from .result import RESULT_FIELDS, EstimationResult, StepOutput
 from .robust import WHITENINGS
 
 __all__ = ["Estimator", "KalmanFilter", "ISE", "DRE", "DRISE", "FilterState"]
+
+
+class _RunInputs(NamedTuple):
+    """The checked arguments of :meth:`Estimator.run` (internal: shared by every ``run``)."""
+
+    Y: np.ndarray  #: (B, N, l) measurements with the trial axis
+    U: np.ndarray | None  #: (B, N, m) known inputs, or None
+    B: int  #: number of trials
+    x0: np.ndarray  #: (B, n) initial estimates (a broadcast view)
+    keep: tuple[str, ...]  #: result fields to store
+    on_failure: str  #: "raise" or "record"
+    batched: bool  #: whether the result carries the trial axis
 
 
 class FilterState:
@@ -378,6 +390,15 @@ class Estimator(FilterState):
             Row ``i`` holds ``x_hat_{i+1}, P_{i+1}, d_hat_i, P^d_i``; batched results have a
             leading trial axis.
         """
+        r = self._run_inputs(Y, U, keep, on_failure)
+        if backend not in BACKENDS:
+            raise ParameterRangeError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if self._use_compiled(backend, r.Y, r.B):
+            return self._run_compiled(r.Y, r.U, r.x0, r.keep, r.on_failure, r.batched)
+        return self._run_engine(r, progress)
+
+    def _run_inputs(self, Y: Any, U: Any, keep: Sequence[str] | None, on_failure: str | None) -> _RunInputs:
+        """The checked arguments of a whole-record run (every estimator's ``run`` starts here)."""
         Yb, Ub, B = self._records(Y, U)
         batched = self.batch_size is not None or np.ndim(Y) == 3
         if on_failure is None:
@@ -388,14 +409,14 @@ class Estimator(FilterState):
         unknown = [f for f in keep_t if f not in RESULT_FIELDS]
         if unknown or isinstance(keep, str):
             raise ParameterRangeError(f"keep must be a sequence of field names from {RESULT_FIELDS}, got {keep!r}")
-        if backend not in BACKENDS:
-            raise ParameterRangeError(f"backend must be one of {BACKENDS}, got {backend!r}")
         x0 = np.broadcast_to(self._x0b, (B, self._x0b.shape[1]))
-        if self._use_compiled(backend, Yb, B):
-            return self._run_compiled(Yb, Ub, x0, keep_t, on_failure, batched)
-        return run_batch(self._kernel, self._predictor(Yb.shape[1]), x0, self._P0b, Yb, Ub, self._params,
-                         method=self.method, p=self.p, keep=keep_t, on_failure=on_failure, progress=progress,
-                         aux0=self._aux0(B), batched=batched)
+        return _RunInputs(Yb, Ub, B, x0, keep_t, on_failure, batched)
+
+    def _run_engine(self, r: _RunInputs, progress: bool) -> EstimationResult:
+        """A whole-record run on the shared numpy engine (:func:`~drise_opt.filters.engine.run_batch`)."""
+        return run_batch(self._kernel, self._predictor(r.Y.shape[1]), r.x0, self._P0b, r.Y, r.U, self._params,
+                         method=self.method, p=self.p, keep=r.keep, on_failure=r.on_failure, progress=progress,
+                         aux0=self._aux0(r.B), batched=r.batched)
 
     # -- the compiled path ---------------------------------------------------------------------
     def compiled_spec(self) -> Any:
