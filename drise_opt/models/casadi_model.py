@@ -431,10 +431,7 @@ class CasadiModel:
         ndarray, shape (N, n)
             Row ``i`` is ``f(X[i], U[i], D[i])``.
         """
-        args, N = self._batch_args(X, U, D)
-        if N == 0:
-            return np.zeros((0, self._n))
-        return _rows(self._mapped("f", N)(*args))
+        return self._state_rows("f", X, U, D)
 
     def discrete_batch(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Discrete map at ``N`` points (``casadi.Function.map``).
@@ -450,10 +447,7 @@ class CasadiModel:
         ndarray, shape (N, n)
             Row ``i`` is ``F(X[i], U[i], D[i])``.
         """
-        args, N = self._batch_args(X, U, D)
-        if N == 0:
-            return np.zeros((0, self._n))
-        return _rows(self._mapped("F", N)(*args))
+        return self._state_rows("F", X, U, D)
 
     def jacobians_batch(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> ModelJacobians:
         """Jacobians of the discrete map at ``N`` points.
@@ -487,8 +481,7 @@ class CasadiModel:
         -------
         ndarray, shape (N, l)
         """
-        Xa = _matrix("X", X, self._n)
-        N = Xa.shape[0]
+        Xa, N = self._states(X)
         if N == 0:
             return np.zeros((0, self._l))
         return _rows(self._mapped("h", N)(Xa.T))
@@ -504,8 +497,7 @@ class CasadiModel:
         -------
         ndarray, shape (N, l, n)
         """
-        Xa = _matrix("X", X, self._n)
-        N = Xa.shape[0]
+        Xa, N = self._states(X)
         if N == 0:
             return np.zeros((0, self._l, self._n))
         return _stack(self._mapped("C", N)(Xa.T), N, self._l, self._n)
@@ -566,12 +558,23 @@ class CasadiModel:
     def _point(self, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
         return (_vector("x", x, self._n), _vector("u", u, self._m), _vector("d", d, self._p))
 
-    def _batch_args(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> tuple[tuple[np.ndarray, ...], int]:
+    def _states(self, X: np.ndarray) -> tuple[np.ndarray, int]:
+        """``X`` checked as ``N`` states, shape (N, n), and ``N``."""
         Xa = _matrix("X", X, self._n)
-        N = Xa.shape[0]
+        return Xa, Xa.shape[0]
+
+    def _batch_args(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> tuple[tuple[np.ndarray, ...], int]:
+        Xa, N = self._states(X)
         Ua = _matrix("U", U, self._m, N)
         Da = _matrix("D", D, self._p, N)
         return (Xa.T, Ua.T, Da.T), N
+
+    def _state_rows(self, which: str, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """The state-valued function ``which`` (``"f"`` or ``"F"``) at ``N`` points, shape (N, n)."""
+        args, N = self._batch_args(X, U, D)
+        if N == 0:
+            return np.zeros((0, self._n))
+        return _rows(self._mapped(which, N)(*args))
 
     def _mapped(self, which: str, N: int) -> ca.Function:
         key = (which, N)
