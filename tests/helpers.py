@@ -103,3 +103,43 @@ def single(update, x_pred, P_pred, y, C, R, G=None, **opts):
     """Call a batched update kernel on one trial and drop the batch axis of every output."""
     out = update(x_pred[None], P_pred[None], y[None], step_matrices(C, R, G), **opts)
     return type(out)(*(v if v is None or np.ndim(v) == 0 else np.asarray(v)[0] for v in out))
+
+
+def seeded_system(seed: int, n: int, l: int, p: int = 0, m: int = 0) -> LTVSystem:
+    """The :func:`random_system` drawn from ``default_rng(seed)``, as an ``LTVSystem``."""
+    return LTVSystem(**random_system(np.random.default_rng(seed), n, l, p, m))
+
+
+def seeded_record(system: LTVSystem, steps: int, seed: int, *, random_mean: bool = True):
+    """``(Y, U, x0, P0)``: a simulated record and an initial estimate, all from ``default_rng(seed)``
+    (drawn in that order; ``x0 = 0`` without ``random_mean``)."""
+    rng = np.random.default_rng(seed)
+    _, Y, U, _ = simulate(system, steps, rng)
+    x0 = rng.standard_normal(system.n) if random_mean else np.zeros(system.n)
+    return Y, U, x0, random_spd(rng, system.n)
+
+
+def assert_runs_close(res, ref, rel: float) -> None:
+    """``x`` and ``P`` of two results agree to ``rel`` times (1 + the largest entry of the reference)."""
+    np.testing.assert_allclose(res.x, ref.x, atol=rel * (1 + np.abs(ref.x).max()), rtol=0)
+    np.testing.assert_allclose(res.P, ref.P, atol=rel * (1 + np.abs(ref.P).max()), rtol=0)
+
+
+def assert_settles_symmetric_pd(res, rel: float, last: int = 500) -> None:
+    """A long run stays finite with exactly symmetric, positive definite covariances, and its last
+    ``last`` covariances agree to ``rel`` (a time-invariant system settles)."""
+    P = res.P
+    assert np.all(np.isfinite(P)) and np.all(np.isfinite(res.x))
+    np.testing.assert_array_equal(P, np.swapaxes(P, 1, 2))
+    assert np.linalg.eigvalsh(P).min() > 0
+    assert np.abs(P[-last:] - P[-1]).max() < rel * np.abs(P[-1]).max()
+
+
+def assert_traces_grow(make, values, dims, steps: int, seed0: int, what: str) -> None:
+    """On a random system per ``(n, l)`` of ``dims`` (system seed ``seed0 + i``, record seed ``i``),
+    ``trace P_k`` of ``make(system, x0, P0, value)`` increases with ``value`` at every step."""
+    for seed, (n, l) in enumerate(dims):
+        system = seeded_system(seed0 + seed, n, l)
+        Y, U, x0, P0 = seeded_record(system, steps, seed, random_mean=False)
+        traces = np.array([np.trace(make(system, x0, P0, v).run(Y, U).P, axis1=1, axis2=2) for v in values])
+        assert np.all(np.diff(traces, axis=0) > 0), f"traces not increasing in the {what} (seed {seed})"

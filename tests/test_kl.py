@@ -23,7 +23,16 @@ from drise_opt.ambiguity.kl import (
 )
 from drise_opt.errors import DimensionError, NotPSDError, ParameterRangeError
 from drise_opt.filters.kl import KLRobustKalmanFilter, kl_prior, kl_update
-from tests.helpers import random_spd, random_system, simulate, single
+from tests.helpers import (
+    assert_runs_close,
+    assert_settles_symmetric_pd,
+    assert_traces_grow,
+    random_spd,
+    seeded_record,
+    seeded_system,
+    simulate,
+    single,
+)
 
 
 def kl_explicit(V, P):
@@ -137,20 +146,13 @@ def test_bad_input_raises(call, exc, msg):
 
 
 # ------------------------------------------------------------------ the filter
-def _system(seed, n, l):
-    return do.LTVSystem(**random_system(np.random.default_rng(seed), n, l))
-
-
 @pytest.mark.parametrize("n,l", [(1, 1), (3, 2), (4, 4), (2, 3)])
 def test_tolerance_zero_is_the_kalman_filter(n, l):
-    system = _system(n * 5 + l, n, l)
-    rng = np.random.default_rng(1)
-    _, Y, U, _ = simulate(system, 60, rng)
-    x0, P0 = rng.standard_normal(n), random_spd(rng, n)
+    system = seeded_system(n * 5 + l, n, l)
+    Y, U, x0, P0 = seeded_record(system, 60, seed=1)
     kf = do.KalmanFilter(system, x0, P0).run(Y, U)
     res = KLRobustKalmanFilter(system, x0, P0, tolerance=0.0).run(Y, U)
-    np.testing.assert_allclose(res.x, kf.x, atol=1e-8 * (1 + np.abs(kf.x).max()), rtol=0)
-    np.testing.assert_allclose(res.P, kf.P, atol=1e-8 * (1 + np.abs(kf.P).max()), rtol=0)
+    assert_runs_close(res, kf, 1e-8)
     assert res.method == "KLKF"
     small = KLRobustKalmanFilter(system, x0, P0, tolerance=1e-14).run(Y, U)  # continuity
     np.testing.assert_allclose(small.P, kf.P, atol=1e-5 * (1 + np.abs(kf.P).max()), rtol=0)
@@ -187,10 +189,8 @@ def test_one_step_posterior_grows_with_the_tolerance():
 def test_covariances_dominate_the_kalman_filter_in_loewner_order():
     """V(P) >= P and the monotone Riccati map give P_KL,k >= P_KF,k at every step (a theorem, note K3)."""
     for seed, (n, l) in enumerate([(4, 1), (3, 2)]):
-        system = _system(20 + seed, n, l)
-        rng = np.random.default_rng(seed)
-        _, Y, U, _ = simulate(system, 40, rng)
-        x0, P0 = np.zeros(n), random_spd(rng, n)
+        system = seeded_system(20 + seed, n, l)
+        Y, U, x0, P0 = seeded_record(system, 40, seed, random_mean=False)
         kf = do.KalmanFilter(system, x0, P0).run(Y, U).P
         for c in (1e-3, 0.5, 5.0):
             P = KLRobustKalmanFilter(system, x0, P0, tolerance=c).run(Y, U).P
@@ -200,32 +200,19 @@ def test_covariances_dominate_the_kalman_filter_in_loewner_order():
 def test_traces_exceed_the_kalman_filter_and_grow_with_the_tolerance():
     """Along a run this is observed, not proved: P -> V(P, c) is not Loewner-monotone in P (theta falls
     as P grows), and with c = 5 we found a counterexample at step 2 (note K3)."""
-    tols = [0.0, 1e-3, 1e-2, 0.1, 1.0]
-    for seed, (n, l) in enumerate([(2, 1), (3, 2), (4, 4)]):
-        system = _system(30 + seed, n, l)
-        rng = np.random.default_rng(seed)
-        _, Y, U, _ = simulate(system, 80, rng)
-        x0, P0 = np.zeros(n), random_spd(rng, n)
-        traces = np.array([
-            np.trace(KLRobustKalmanFilter(system, x0, P0, tolerance=c).run(Y, U).P, axis1=1, axis2=2) for c in tols
-        ])
-        assert np.all(np.diff(traces, axis=0) > 0), f"traces not increasing in the tolerance (seed {seed})"
+    assert_traces_grow(lambda s, x0, P0, c: KLRobustKalmanFilter(s, x0, P0, tolerance=c),
+                       [0.0, 1e-3, 1e-2, 0.1, 1.0], [(2, 1), (3, 2), (4, 4)], steps=80, seed0=30, what="tolerance")
 
 
 def test_covariance_stays_symmetric_psd_over_3000_steps():
-    system = _system(40, 3, 2)
-    rng = np.random.default_rng(5)
-    _, Y, U, _ = simulate(system, 3000, rng)
+    system = seeded_system(40, 3, 2)
+    _, Y, U, _ = simulate(system, 3000, np.random.default_rng(5))
     res = KLRobustKalmanFilter(system, np.zeros(3), np.eye(3), tolerance=0.1).run(Y, U)
-    P = res.P
-    assert np.all(np.isfinite(P)) and np.all(np.isfinite(res.x))
-    np.testing.assert_array_equal(P, np.swapaxes(P, 1, 2))
-    assert np.linalg.eigvalsh(P).min() > 0
-    assert np.abs(P[-500:] - P[-1]).max() < 1e-8 * np.abs(P[-1]).max()
+    assert_settles_symmetric_pd(res, 1e-8)
 
 
 def test_filter_options_are_validated():
-    system = _system(50, 2, 1)
+    system = seeded_system(50, 2, 1)
     with pytest.raises(ParameterRangeError, match="tolerance must satisfy tolerance >= 0"):
         KLRobustKalmanFilter(system, np.zeros(2), np.eye(2), tolerance=-1.0)
     with pytest.raises(DimensionError, match=r"P0 must have shape \(2, 2\), got \(3, 3\)"):

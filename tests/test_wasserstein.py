@@ -28,7 +28,16 @@ from drise_opt.errors import (
 )
 from drise_opt.filters.wasserstein import WassersteinKalmanFilter, wasserstein_update
 from drise_opt.sdp import GelbrichSDP
-from tests.helpers import random_spd, random_system, simulate, single
+from tests.helpers import (
+    assert_runs_close,
+    assert_settles_symmetric_pd,
+    assert_traces_grow,
+    random_spd,
+    seeded_record,
+    seeded_system,
+    simulate,
+    single,
+)
 
 
 # ------------------------------------------------------------------ independent oracles
@@ -266,21 +275,14 @@ def test_bad_input_raises(call, exc, msg):
 
 
 # ------------------------------------------------------------------ the filter
-def _system(seed, n, l):
-    return do.LTVSystem(**random_system(np.random.default_rng(seed), n, l))
-
-
 @pytest.mark.parametrize("n,l", [(1, 1), (3, 2), (4, 4), (2, 3)])
 def test_radius_zero_is_the_kalman_filter(n, l):
-    system = _system(n * 7 + l, n, l)
-    rng = np.random.default_rng(1)
-    _, Y, U, _ = simulate(system, 40, rng)
-    x0, P0 = rng.standard_normal(n), random_spd(rng, n)
+    system = seeded_system(n * 7 + l, n, l)
+    Y, U, x0, P0 = seeded_record(system, 40, seed=1)
     kf = do.KalmanFilter(system, x0, P0).run(Y, U)
     for algorithm in ("frank-wolfe", "sdp"):
         w = WassersteinKalmanFilter(system, x0, P0, radius=0.0, algorithm=algorithm).run(Y, U)
-        np.testing.assert_allclose(w.x, kf.x, atol=1e-8 * (1 + np.abs(kf.x).max()), rtol=0)
-        np.testing.assert_allclose(w.P, kf.P, atol=1e-8 * (1 + np.abs(kf.P).max()), rtol=0)
+        assert_runs_close(w, kf, 1e-8)
         assert w.method == "WKF"
     # and a tiny radius is close to it (continuity, not a special case)
     w = WassersteinKalmanFilter(system, x0, P0, radius=1e-7).run(Y[:5], None if U is None else U[:5])
@@ -297,22 +299,13 @@ def test_one_step_worst_case_grows_with_the_radius():
 
 def test_traces_exceed_the_kalman_filter_and_grow_with_the_radius():
     """Along a run this is observed (25 random systems, radii up to 2), not proved (note W5)."""
-    radii = [0.0, 0.02, 0.1, 0.3]
-    for seed, (n, l) in enumerate([(2, 1), (3, 2), (2, 2)]):
-        system = _system(40 + seed, n, l)
-        rng = np.random.default_rng(seed)
-        _, Y, U, _ = simulate(system, 30, rng)
-        x0, P0 = np.zeros(n), random_spd(rng, n)
-        traces = np.array([
-            np.trace(WassersteinKalmanFilter(system, x0, P0, radius=r).run(Y, U).P, axis1=1, axis2=2) for r in radii
-        ])
-        assert np.all(np.diff(traces, axis=0) > 0), f"traces not increasing in the radius (seed {seed})"
+    assert_traces_grow(lambda s, x0, P0, r: WassersteinKalmanFilter(s, x0, P0, radius=r),
+                       [0.0, 0.02, 0.1, 0.3], [(2, 1), (3, 2), (2, 2)], steps=30, seed0=40, what="radius")
 
 
 def test_sdp_and_frank_wolfe_filters_agree_along_a_run():
-    system = _system(50, 2, 1)
-    rng = np.random.default_rng(2)
-    _, Y, U, _ = simulate(system, 15, rng)
+    system = seeded_system(50, 2, 1)
+    _, Y, U, _ = simulate(system, 15, np.random.default_rng(2))
     x0, P0 = np.zeros(2), np.eye(2)
     a = WassersteinKalmanFilter(system, x0, P0, radius=0.2).run(Y, U)
     b = WassersteinKalmanFilter(system, x0, P0, radius=0.2, algorithm="sdp").run(Y, U)
@@ -324,16 +317,10 @@ def test_sdp_and_frank_wolfe_filters_agree_along_a_run():
 
 
 def test_covariance_stays_symmetric_psd_over_2000_steps():
-    system = _system(60, 2, 1)
-    rng = np.random.default_rng(3)
-    _, Y, U, _ = simulate(system, 2000, rng)
+    system = seeded_system(60, 2, 1)
+    _, Y, U, _ = simulate(system, 2000, np.random.default_rng(3))
     res = WassersteinKalmanFilter(system, np.zeros(2), np.eye(2), radius=0.1).run(Y, U)
-    P = res.P
-    assert np.all(np.isfinite(P)) and np.all(np.isfinite(res.x))
-    np.testing.assert_array_equal(P, np.swapaxes(P, 1, 2))
-    assert np.linalg.eigvalsh(P).min() > 0
-    # it settles: the last 500 covariances agree (time-invariant system)
-    assert np.abs(P[-500:] - P[-1]).max() < 1e-6 * np.abs(P[-1]).max()
+    assert_settles_symmetric_pd(res, 1e-6)  # the last 500 covariances agree (time-invariant system)
 
 
 def test_missing_rows():
@@ -360,7 +347,7 @@ def test_missing_rows():
 
 
 def test_filter_options_are_validated():
-    system = _system(70, 2, 1)
+    system = seeded_system(70, 2, 1)
     x0, P0 = np.zeros(2), np.eye(2)
     cases = [
         (dict(radius=-1.0), ParameterRangeError, "radius must satisfy radius >= 0"),
