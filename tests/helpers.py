@@ -143,3 +143,17 @@ def assert_traces_grow(make, values, dims, steps: int, seed0: int, what: str) ->
         Y, U, x0, P0 = seeded_record(system, steps, seed, random_mean=False)
         traces = np.array([np.trace(make(system, x0, P0, v).run(Y, U).P, axis1=1, axis2=2) for v in values])
         assert np.all(np.diff(traces, axis=0) > 0), f"traces not increasing in the {what} (seed {seed})"
+
+
+def linear_casadi_model(mats: dict[str, np.ndarray], dt: float = 0.1):
+    """The linear system ``mats`` (with ``B`` and ``G``) as a :class:`~drise_opt.models.CasadiModel`:
+    Euler with ``Ac = (A - I) / dt``, so that its discrete map is ``A x + B u + G d`` and ``h = C x``."""
+    import casadi as ca
+
+    from drise_opt.models import CasadiModel
+
+    n, m, p = mats["A"].shape[0], mats["B"].shape[1], mats["G"].shape[1]
+    x, u, d = ca.SX.sym("x", n), ca.SX.sym("u", m), ca.SX.sym("d", p)
+    Ac = (mats["A"] - np.eye(n)) / dt
+    f = ca.mtimes(ca.DM(Ac), x) + ca.mtimes(ca.DM(mats["B"] / dt), u) + ca.mtimes(ca.DM(mats["G"] / dt), d)
+    return CasadiModel(x, u, d, f, h=ca.mtimes(ca.DM(mats["C"]), x), dt=dt, method="euler")

@@ -1,27 +1,21 @@
 """Extended filters: exact reduction to the linear filters on a linear model; the bicycle."""
 
-import casadi as ca
 import numpy as np
 import pytest
 
 from drise_opt import DRE, DRISE, ISE, Contamination, KalmanFilter, LTVSystem, MomentSet
 from drise_opt.errors import DimensionError, ParameterRangeError, RankConditionError
 from drise_opt.filters import ExtendedDRE, ExtendedDRISE, ExtendedISE, ExtendedKalmanFilter
-from drise_opt.models import CasadiModel, kinematic_bicycle
-from tests.helpers import random_system, simulate
+from drise_opt.models import kinematic_bicycle
+from tests.helpers import linear_casadi_model, random_system, simulate
 
 
 @pytest.fixture(scope="module")
 def linear():
     """A random linear system and the same system as a CasadiModel (Euler with Ac = (A - I)/dt)."""
     rng = np.random.default_rng(31)
-    n, l, p, m = 4, 3, 2, 1
-    mats = random_system(rng, n, l, p, m)
-    dt = 0.1
-    x, u, d = ca.SX.sym("x", n), ca.SX.sym("u", m), ca.SX.sym("d", p)
-    Ac = (mats["A"] - np.eye(n)) / dt
-    f = ca.mtimes(ca.DM(Ac), x) + ca.mtimes(ca.DM(mats["B"] / dt), u) + ca.mtimes(ca.DM(mats["G"] / dt), d)
-    model = CasadiModel(x, u, d, f, h=ca.mtimes(ca.DM(mats["C"]), x), dt=dt, method="euler")
+    mats = random_system(rng, n=4, l=3, p=2, m=1)
+    model = linear_casadi_model(mats, dt=0.1)
     system = LTVSystem(**mats)
     _, Y, U, _ = simulate(system, 60, rng, d_fn=lambda i: np.array([np.sign(np.sin(0.2 * i)), 1.0]))
     return mats, model, system, Y, U
