@@ -103,6 +103,14 @@ def _check_method(method: str) -> str:
     return method
 
 
+def _check_integrator(plant: Any) -> None:
+    """The integration options both plants take: ``method``, ``rtol``, ``atol``, ``rk4_substeps``."""
+    _check_method(plant.method)
+    positive("rtol", plant.rtol)
+    positive("atol", plant.atol)
+    positive_int("rk4_substeps", plant.rk4_substeps)
+
+
 def _casadi_step(plant: Any, kind: str, x: np.ndarray, u: np.ndarray, dt: float, **kwargs: Any) -> np.ndarray:
     """One vehicle through :class:`~drise_opt.sim.batch_plant.BatchPlant` (``method="casadi"``)."""
     from .batch_plant import shared_plant
@@ -212,10 +220,7 @@ class KinematicPlant:
     def __post_init__(self) -> None:
         nonnegative("l_f", self.l_f)
         positive("l_r", self.l_r)
-        _check_method(self.method)
-        positive("rtol", self.rtol)
-        positive("atol", self.atol)
-        positive_int("rk4_substeps", self.rk4_substeps)
+        _check_integrator(self)
 
     def reset(self, x0: ArrayLike) -> np.ndarray:
         """Initial state: a float copy of ``x0``.
@@ -400,10 +405,7 @@ class SingleTrackPlant:
 
     def __post_init__(self) -> None:
         positive("k_delta", self.k_delta)
-        _check_method(self.method)
-        positive("rtol", self.rtol)
-        positive("atol", self.atol)
-        positive_int("rk4_substeps", self.rk4_substeps)
+        _check_integrator(self)
         positive("max_yaw_rate", self.max_yaw_rate)
         for name in ("a", "b", "m", "I_z", "h_s"):
             if not hasattr(self.params, name):
