@@ -56,11 +56,8 @@ def rk4_step(f: Dynamics, x: ca.SX, u: ca.SX, d: ca.SX, h: float) -> ca.SX:
     ----------
     f : callable
         Continuous dynamics on CasADi symbols, returning shape (n, 1).
-    x : casadi.SX, shape (n, 1)
-    u : casadi.SX, shape (m, 1)
-        Held constant over the step.
-    d : casadi.SX, shape (p, 1)
-        Held constant over the step.
+    x, u, d : casadi.SX, shapes (n, 1), (m, 1), (p, 1)
+        The state, and the inputs held over the step.
     h : float
         Step length (> 0).
 
