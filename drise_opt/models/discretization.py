@@ -52,7 +52,18 @@ def rk4_step(f: Dynamics, x: ca.SX, u: ca.SX, d: ca.SX, h: float) -> ca.SX:
     ``x_next = x + h (k1 + 2 k2 + 2 k3 + k4) / 6``. For a linear system ``x' = A x`` this is the
     degree-4 Taylor polynomial of ``exp(A h)``.
 
-    Parameters and return value as in :func:`euler_step`.
+    Parameters
+    ----------
+    f : callable
+        Continuous dynamics on CasADi symbols, returning shape (n, 1).
+    x, u, d : casadi.SX, shapes (n, 1), (m, 1), (p, 1)
+        The state, and the inputs held over the step.
+    h : float
+        Step length (> 0).
+
+    Returns
+    -------
+    casadi.SX, shape (n, 1)
     """
     k1 = f(x, u, d)
     k2 = f(x + (h / 2.0) * k1, u, d)
