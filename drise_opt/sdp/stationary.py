@@ -39,6 +39,7 @@ covariance is divided by ``c = (tr Q / n + tr R / l) / 2`` (carried by
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -46,14 +47,15 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
+from .._validate import positive_int
 from ..ambiguity.noise import NoiseCentricSet
 from ..ambiguity.protocol import Nominal
-from ..errors import DimensionError, NumericalError, ParameterRangeError, SolverFailure
+from ..errors import DimensionError, NumericalError, ParameterRangeError, RankConditionError, SolverFailure
 from ..linalg import symmetrize, symmetrize_expr
 from .closed_form import lmmse_gain
 from .runner import check_solver, run_problem
 
-__all__ = ["NoiseCentricSDP", "NoiseCentricSolution", "unbiased_posterior"]
+__all__ = ["ConvergenceRadii", "NoiseCentricSDP", "NoiseCentricSolution", "convergence_radii", "unbiased_posterior"]
 
 
 @dataclass(frozen=True)
@@ -280,3 +282,142 @@ class NoiseCentricSDP:
         raise NumericalError(
             f"the robust Riccati recursion for the least-favourable noise did not converge within {max_iter} "
             f"steps (last relative step {step:.3g}); the stationary solution may not exist")
+
+
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ConvergenceRadii:
+    """Jang, Hakobyan & Yang's sufficient radius bounds for the convergence of their DR Riccati
+    iterations (:func:`convergence_radii`).
+
+    Attributes
+    ----------
+    phi : float
+        The contraction parameter ``phi_T``: the largest ``phi < phi_max`` with
+        ``Omega_T + J_T^T (L_T (I + H_T^T (D_T D_T^T)^{-1} H_T)^{-1} L_T^T - I / phi)^{-1} J_T > 0``.
+    phi_max : float
+        ``1 / lambda_max(L_T (I + H_T^T (D_T D_T^T)^{-1} H_T)^{-1} L_T^T)``.
+    theta_w, theta_v : float
+        Noise-centric paper: the Gelbrich radii on ``Q`` and on ``R`` up to which the iteration is
+        stated to converge (``phi`` split equally between the two).
+    theta_x : float or None
+        Steady-state paper (a ball around the propagated prior, ``theta_v = 0``): the radius bound
+        ``sqrt(tr P / (1 - phi lambda_max(P))) - sqrt(tr P)`` with ``P`` the Kalman prior after
+        ``kalman_steps`` steps from ``Q``; ``None`` when ``phi lambda_max(P) >= 1``.
+    horizon : int
+        The observability horizon ``T`` of the block matrices.
+    """
+
+    phi: float
+    phi_max: float
+    theta_w: float
+    theta_v: float
+    theta_x: float | None
+    horizon: int
+
+
+def convergence_radii(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, *, horizon: int = 8,
+                      kalman_steps: int = 20) -> ConvergenceRadii:
+    """The papers' sufficient radius bounds for convergence of the per-step DR Riccati iteration.
+
+    Evaluated as the authors' convergence scripts of both papers evaluate them (the formulas are
+    taken from there as facts; we have not re-derived the theorems). With ``B = chol(Q)``,
+    ``O_T = [C A^{T-1}; ...; C]``, ``O^R_T = [A^{T-1}; ...; I]``, ``D_T = I_T (x) chol(R)`` and the
+    block upper-triangular ``L_T``, ``H_T`` with blocks ``A^{j-i-1} B``, ``C A^{j-i-1} B``
+    (``j > i``): ``M = D_T D_T^T + H_T H_T^T``, ``J_T = O^R_T - L_T H_T^T M^{-1} O_T``,
+    ``Omega_T = O_T^T M^{-1} O_T``; ``phi`` by bisection (:class:`ConvergenceRadii`). Noise-centric
+    radii, with ``delta = 1 / lambda_min(Q) + ||C||^2 / lambda_min(R)`` and ``phi_x = phi_v = phi / 2``
+    (``phi_x`` capped just below ``delta``)::
+
+        theta_v = sqrt(lambda_max(R) + phi_v lambda_min(R)^2 / (||C||^2 + phi_v lambda_min(R))) - sqrt(lambda_max(R))
+        theta_w = sqrt(lambda_max(Q) + phi_x / (||A^+||^2 delta (delta - phi_x))) - sqrt(lambda_max(Q))
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    C : ndarray, shape (l, n)
+    Q : ndarray, shape (n, n)
+        Nominal process-noise covariance (positive definite, as the papers assume).
+    R : ndarray, shape (l, l)
+        Nominal measurement-noise covariance (positive definite).
+    horizon : int
+        ``T`` (the authors' scripts use 8).
+    kalman_steps : int
+        Kalman prediction steps from ``Q`` for ``theta_x`` (their scripts: 20).
+
+    Raises
+    ------
+    ParameterRangeError
+        ``Q`` or ``R`` is not positive definite.
+    RankConditionError
+        ``(A, C)`` is not observable within ``horizon`` steps (the papers' assumption; their other
+        one, ``(A, Q^{1/2})`` reachable, holds whenever ``Q`` is positive definite).
+    """
+    A, C, Q, R = (np.asarray(M, dtype=float) for M in (A, C, Q, R))
+    n, l = A.shape[0], C.shape[0]
+    for name, M, shape in (("A", A, (n, n)), ("C", C, (l, n)), ("Q", Q, (n, n)), ("R", R, (l, l))):
+        if M.shape != shape:
+            raise DimensionError(f"{name} must have shape {shape}, got {M.shape}")
+    T = positive_int("horizon", horizon)
+    steps = positive_int("kalman_steps", kalman_steps)
+    Q, R = symmetrize(Q), symmetrize(R)
+    for name, M in (("Q", Q), ("R", R)):
+        if not float(np.linalg.eigvalsh(M)[0]) > 0.0:
+            raise ParameterRangeError(f"{name} must be positive definite for the convergence bounds "
+                                      f"(smallest eigenvalue {float(np.linalg.eigvalsh(M)[0]):.3g})")
+    Bq, Rc = np.linalg.cholesky(Q), np.linalg.cholesky(R)
+    powers = [np.eye(n)]
+    for _ in range(T):
+        powers.append(A @ powers[-1])
+    O = np.vstack([C @ powers[T - 1 - i] for i in range(T)])
+    if np.linalg.matrix_rank(O) < n:
+        raise RankConditionError(f"(A, C) must be observable within horizon = {T} steps for the convergence bounds")
+    OR = np.vstack([powers[T - 1 - i] for i in range(T)])
+    D = np.kron(np.eye(T), Rc)
+    L = np.zeros((T * n, T * n))
+    H = np.zeros((T * l, T * n))
+    for i in range(T):
+        for j in range(i + 1, T):
+            blk = powers[j - i - 1] @ Bq
+            L[i * n:(i + 1) * n, j * n:(j + 1) * n] = blk
+            H[i * l:(i + 1) * l, j * n:(j + 1) * n] = C @ blk
+    DD = D @ D.T
+    G = L @ np.linalg.solve(np.eye(T * n) + H.T @ np.linalg.solve(DD, H), L.T)
+    G = symmetrize(G)
+    phi_max = 1.0 / float(np.linalg.eigvalsh(G)[-1])
+    M = DD + H @ H.T
+    J = OR - L @ H.T @ np.linalg.solve(M, O)
+    Om = symmetrize(O.T @ np.linalg.solve(M, O))
+
+    def margin(phi: float) -> float:
+        try:
+            inner = np.linalg.solve(G - np.eye(T * n) / phi, J)
+        except np.linalg.LinAlgError:
+            return -np.inf
+        return float(np.linalg.eigvalsh(symmetrize(Om + J.T @ inner))[0])
+
+    lo, hi = 0.0, phi_max
+    for _ in range(200):  # bisection (the authors' threshold on the margin: 1e-10)
+        if hi - lo <= 1e-12 * phi_max:
+            break
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if margin(mid) > 1e-10 else (lo, mid)
+    phi = lo
+    sC = float(np.linalg.norm(C, 2))
+    sAp = float(np.linalg.norm(np.linalg.pinv(A), 2))
+    lw, lv = np.linalg.eigvalsh(Q), np.linalg.eigvalsh(R)
+    delta = 1.0 / float(lw[0]) + sC ** 2 / float(lv[0])
+    phi_x = phi_v = 0.5 * phi
+    if phi_x >= delta:
+        phi_x = delta - 1e-9
+        phi_v = phi - phi_x
+    vmin, vmax, wmax = float(lv[0]), float(lv[-1]), float(lw[-1])
+    theta_v = math.sqrt(vmax + phi_v * vmin ** 2 / (sC ** 2 + phi_v * vmin)) - math.sqrt(vmax)
+    theta_w = math.sqrt(wmax + phi_x / (sAp ** 2 * delta * (delta - phi_x))) - math.sqrt(wmax)
+    P = Q.copy()
+    for _ in range(steps):
+        S = C @ P @ C.T + R
+        P = symmetrize(A @ (P - P @ C.T @ np.linalg.solve(S, C @ P)) @ A.T + Q)
+    lm, tr = float(np.linalg.eigvalsh(P)[-1]), float(np.trace(P))
+    theta_x = None if phi * lm >= 1.0 else math.sqrt(tr / (1.0 - phi * lm)) - math.sqrt(tr)
+    return ConvergenceRadii(phi, phi_max, theta_w, theta_v, theta_x, T)

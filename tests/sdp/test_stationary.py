@@ -209,3 +209,157 @@ def test_the_stationary_gain_is_minimax_against_stationary_noise():
     limit_gain = sdp.step(A2 @ P @ A2.T).gain
     kf_gain = NoiseCentricSDP(A2, C2, Q2, R2, NoiseCentricSet()).stationary().gain
     assert worst(limit_gain) > st.value * (1 + 1e-5) and worst(kf_gain) > st.value * (1 + 1e-5)
+
+
+# ------------------------------------------------------------------------------------------------
+# Why the per-step limit and the stationary SDP differ for Gelbrich balls (papers/steady_state/README.md)
+def _weights(A, C, gain):
+    """Gradients of the one-step posterior trace (F^T F, K^T K) and of the stationary one
+    (F^T W F, K^T W K), W = sum_k ((F A)^k)^T (F A)^k, F = I - K C, at a gain."""
+    F = np.eye(A.shape[0]) - gain @ C
+    W = scipy.linalg.solve_discrete_lyapunov((F @ A).T, np.eye(A.shape[0]))
+    return (F.T @ F, gain.T @ gain), (F.T @ W @ F, gain.T @ W @ gain)
+
+
+def _oracle_pair(weights, Q, R, rw, rv):
+    from drise_opt.ambiguity.wasserstein import gelbrich_linear_oracle
+
+    return gelbrich_linear_oracle(weights[0], Q, rw)[0], gelbrich_linear_oracle(weights[1], R, rv)[0]
+
+
+def test_convergence_radii_scale_like_the_covariances_and_refuse_bad_input():
+    from drise_opt.errors import RankConditionError
+    from drise_opt.sdp.stationary import convergence_radii
+
+    base = convergence_radii(A2, C2, Q2, R2)
+    assert 0 < base.phi < base.phi_max and base.horizon == 8
+    for c in (0.01, 7.0):  # Q, R -> c Q, c R: phi -> phi / c, every radius -> sqrt(c) radius
+        s = convergence_radii(A2, C2, c * Q2, c * R2)
+        assert s.phi == pytest.approx(base.phi / c, rel=1e-8)
+        for name in ("theta_w", "theta_v", "theta_x"):
+            assert getattr(s, name) == pytest.approx(np.sqrt(c) * getattr(base, name), rel=1e-6)
+    with pytest.raises(ParameterRangeError, match="Q must be positive definite"):
+        convergence_radii(A2, C2, np.diag([0.1, 0.0]), R2)
+    with pytest.raises(RankConditionError, match="observable"):
+        convergence_radii(np.diag([0.5, 0.9]), np.array([[1.0, 0.0]]), Q2, np.eye(1))
+    with pytest.raises(DimensionError, match="R must have shape"):
+        convergence_radii(A2, C2, Q2, np.eye(3))
+
+
+def test_their_lower_spectral_bounds_on_the_noise_never_bind():
+    """The authors' SDPs also ask Sigma_w >= lambda_min(Q) I, Sigma_v >= lambda_min(R) I; the
+    Gelbrich maximiser of a PSD weight satisfies it anyway (D N D >= lambda_min(N) D^2, D >= I)."""
+    Q = np.array([[0.2, 0.05], [0.05, 0.03]])
+    sdp = NoiseCentricSDP(A2, C2, Q, R2, BALLS)
+    prob, X, Sw, Sv = sdp._problem(None)
+    prob.solve(solver="CLARABEL")
+    free = prob.value
+    c = sdp.scale
+    import cvxpy as cp
+
+    extra = cp.Problem(prob.objective, prob.constraints + [
+        Sw >> float(np.linalg.eigvalsh(Q)[0]) / c * np.eye(2), Sv >> float(np.linalg.eigvalsh(R2)[0]) / c * np.eye(2)])
+    extra.solve(solver="CLARABEL")
+    assert extra.value == pytest.approx(free, rel=1e-7)
+
+
+def test_first_order_conditions_tell_the_two_solutions_apart():
+    """The stationary SDP's pair is the Gelbrich maximiser of the *stationary* weights, the per-step
+    limit's pair that of the *one-step* weights; the two weightings give pairs ~5 % apart."""
+    sdp = NoiseCentricSDP(A2, C2, Q2, R2, BALLS)
+    st = sdp.stationary()
+    one, stat = _weights(A2, C2, st.gain)
+    for w, target, tol in ((stat, (st.Sigma_w, st.Sigma_v), 2e-5), (one, (st.Sigma_w, st.Sigma_v), None)):
+        pair = _oracle_pair(w, Q2, R2, 0.1, 0.1)
+        gap = max(_rel(pair[0], target[0]), _rel(pair[1], target[1]))
+        assert gap < tol if tol else gap > 1e-2
+    P = st.P
+    for _ in range(60):
+        last = sdp.step(A2 @ P @ A2.T)
+        P = last.P
+    one, stat = _weights(A2, C2, last.gain)
+    pair = _oracle_pair(one, Q2, R2, 0.1, 0.1)
+    assert max(_rel(pair[0], last.Sigma_w), _rel(pair[1], last.Sigma_v)) < 2e-5
+    pair = _oracle_pair(stat, Q2, R2, 0.1, 0.1)
+    assert max(_rel(pair[0], last.Sigma_w), _rel(pair[1], last.Sigma_v)) > 1e-2
+
+
+def test_the_stationary_sdp_equals_its_first_order_fixed_point_without_an_sdp():
+    """A second formulation of the stationary problem: iterate pair -> Gelbrich maximiser of the
+    stationary weights at the DARE solution of the pair (scipy), no SDP involved."""
+    Sw, Sv = Q2, R2
+    for _ in range(300):
+        Pp = scipy.linalg.solve_discrete_are(A2.T, C2.T, Sw, Sv)
+        K, _ = unbiased_posterior(Pp, C2, Sv)
+        new = _oracle_pair(_weights(A2, C2, K)[1], Q2, R2, 0.1, 0.1)
+        done = max(_rel(new[0], Sw), _rel(new[1], Sv)) < 1e-14
+        Sw, Sv = new
+        if done:
+            break
+    K, P = unbiased_posterior(scipy.linalg.solve_discrete_are(A2.T, C2.T, Sw, Sv), C2, Sv)
+    st = NoiseCentricSDP(A2, C2, Q2, R2, BALLS).stationary()
+    assert np.trace(P) == pytest.approx(st.value, rel=1e-8)
+    assert _rel(K, st.gain) < 1e-5
+
+
+def _one_step_limit(A, C, Q, R, rw, rv, iters=20_000):
+    """The per-step recursion's fixed point without an SDP: iterate the one-step first-order
+    condition (pair = Gelbrich maximiser of F^T F, K^T K at the current gain) with the posterior."""
+    P, Sw, Sv = Q, Q, R
+    for _ in range(iters):
+        K, Pn = unbiased_posterior(A @ P @ A.T + Sw, C, Sv)
+        Sw, Sv = _oracle_pair(_weights(A, C, K)[0], Q, R, rw, rv)
+        done = _rel(Pn, P) < 1e-15
+        P = Pn
+        if done:
+            break
+    return unbiased_posterior(A @ P @ A.T + Sw, C, Sv)
+
+
+def test_inside_the_papers_radius_bounds_the_limit_still_differs():
+    """At the noise-centric radius bounds of the papers (their sufficient condition for the
+    convergence of the per-step iteration holds) the iteration converges -- to a point that is not
+    the stationary SDP's solution. Certificates: at X*, moving the pair towards the one-step
+    maximiser increases one step's posterior trace at first order; the per-step limit (found without
+    an SDP, and a fixed point of the per-step SDP) has a gain 0.8 % away."""
+    from drise_opt.sdp.stationary import convergence_radii
+
+    b = convergence_radii(A2, C2, Q2, R2)
+    sets = NoiseCentricSet(WassersteinSet(b.theta_w), WassersteinSet(b.theta_v))
+    sdp = NoiseCentricSDP(A2, C2, Q2, R2, sets)
+    st = sdp.stationary()
+    one, _ = _weights(A2, C2, st.gain)
+    best = _oracle_pair(one, Q2, R2, b.theta_w, b.theta_v)
+    ascent = sum(float(np.sum(w * (m - s))) for w, m, s in zip(one, best, (st.Sigma_w, st.Sigma_v), strict=True))
+    moved = sum(float(np.sum(w * (s - N))) for w, s, N in zip(one, (st.Sigma_w, st.Sigma_v), (Q2, R2), strict=True))
+    assert ascent > 2e-3 * moved and ascent > 1e-6  # 0.56 % of the adversary's own gain; SDP accuracy ~1e-10
+    K, P = _one_step_limit(A2, C2, Q2, R2, b.theta_w, b.theta_v)
+    again = sdp.step(A2 @ P @ A2.T)  # the per-step SDP keeps it where it is
+    assert _rel(again.P, P) < 1e-6 and _rel(again.gain, K) < 1e-5
+    assert _rel(K, st.gain) > 5e-3
+    assert np.trace(P) < st.value
+
+
+@pytest.mark.parametrize("case", ["one output, measurement ball", "scalar system, both balls"])
+def test_the_limit_is_the_stationary_sdp_when_the_balls_have_a_largest_member(case):
+    """Where the least-favourable member does not depend on the weighting -- a Gelbrich ball on a
+    scalar covariance is an interval with a largest member -- the per-step SDP filter's long run
+    ends at the stationary SDP's gain (1e-6 rel), inside the papers' bounds (first case) and far
+    outside them (second case: radius 0.3 on both)."""
+    from drise_opt.sdp.stationary import convergence_radii
+
+    if case.startswith("one"):
+        A, C, Q, R = A2, C2[:1], Q2, 0.1 * np.eye(1)
+        b = convergence_radii(A, C, Q, R)
+        sets = NoiseCentricSet(do.MomentSet(), WassersteinSet(b.theta_v))
+    else:
+        A, C, Q, R = np.array([[0.95]]), np.array([[1.0]]), np.array([[0.1]]), np.array([[0.2]])
+        sets = NoiseCentricSet(WassersteinSet(0.3), WassersteinSet(0.3))
+        assert 0.3 > convergence_radii(A, C, Q, R).theta_w
+    n, l = A.shape[0], C.shape[0]
+    f = NoiseCentricFilter(do.LTVSystem(A=A, C=C, Q=Q, R=R), np.zeros(n), np.eye(n), sets)
+    res = f.run(np.zeros((LONG, l)), keep=("P",))
+    last = NoiseCentricSDP(A, C, Q, R, sets).step(A @ res.P[-2] @ A.T)
+    st = NoiseCentricSDP(A, C, Q, R, sets).stationary()
+    assert _rel(last.gain, st.gain) < 1e-6
+    assert _rel(res.P[-1], st.P) < 1e-6
