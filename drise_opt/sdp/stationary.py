@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
@@ -84,6 +85,9 @@ class NoiseCentricSolution:
         The solver that answered.
     solve_time : float
         Wall time of the solve, in seconds.
+    tolerance : float or None
+        The Clarabel tolerance (gap and feasibility) that answered, from :attr:`NoiseCentricSDP.TOLERANCES`
+        (``None``: closed form, or another solver).
     """
 
     Sigma_w: np.ndarray
@@ -96,6 +100,7 @@ class NoiseCentricSolution:
     status: str
     solver: str
     solve_time: float
+    tolerance: float | None = None
 
 
 def unbiased_posterior(P_pred: np.ndarray, C: np.ndarray, Sigma_v: np.ndarray,
@@ -191,24 +196,28 @@ class NoiseCentricSDP:
     def _solve(self, propagated: np.ndarray | None, what: str):
         t0 = time.perf_counter()
         prob, X, Sw, Sv = self._problem(propagated)
-        info = self._run(prob, what)
+        info, tol = self._run(prob, what)
         c = self.scale
         if Sw.value is None or Sv.value is None:  # pragma: no cover - run_problem raises first
             raise SolverFailure(f"the {what} returned no solution", status=info.status, solver=info.solver)
         return (symmetrize(np.asarray(Sw.value)) * c, symmetrize(np.asarray(Sv.value)) * c,
-                symmetrize(np.asarray(X.value)) * c, float(prob.value) * c, info, time.perf_counter() - t0)
+                symmetrize(np.asarray(X.value)) * c, float(prob.value) * c, info, time.perf_counter() - t0, tol)
 
-    #: Clarabel tolerances tried in turn (as :attr:`drise_opt.sdp.sets.SetsSDP.TOLERANCES`), then the fallback.
-    TOLERANCES = (1e-10, 1e-9, 1e-8)
+    #: Clarabel tolerances tried in turn, then the fallback. The last, 1e-7 (about MOSEK's default
+    #: relative gap, the solver of the papers), is needed by ill-conditioned nominal covariances
+    #: (eigenvalues 1e-4 .. 1, from EM on 10 samples) on which Clarabel stops ``optimal_inaccurate``
+    #: at 1e-8; the tolerance that answered is in :attr:`NoiseCentricSolution.tolerance`.
+    TOLERANCES = (1e-10, 1e-9, 1e-8, 1e-7)
 
-    def _run(self, prob: cp.Problem, what: str):
+    def _run(self, prob: cp.Problem, what: str) -> tuple[Any, float | None]:
         ladder = self.TOLERANCES if self.solver == "CLARABEL" else (None,)
         for i, tol in enumerate(ladder):
             last = i == len(ladder) - 1
             opts = None if tol is None else {"CLARABEL": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol}}
             try:
-                return run_problem(prob, what=what, solver=self.solver, fallback=self.fallback if last else None,
+                info = run_problem(prob, what=what, solver=self.solver, fallback=self.fallback if last else None,
                                    problem_opts=opts)
+                return info, (tol if info.solver == "CLARABEL" else None)
             except SolverFailure:
                 if last:
                     raise
@@ -228,13 +237,14 @@ class NoiseCentricSDP:
         closed = self.sets.loewner_largest(self.Q, self.R) if self.closed_form else None
         if closed is not None:  # moment sets: the Loewner-largest pair (note, Section 4)
             Sw, Sv = closed
-            info_status, info_solver, sdp_value, dt = "closed_form", "", np.nan, 0.0
+            info_status, info_solver, sdp_value, dt, used = "closed_form", "", np.nan, 0.0, None
         else:
-            Sw, Sv, _, sdp_value, info, dt = self._solve(propagated, "noise-centric step SDP")
+            Sw, Sv, _, sdp_value, info, dt, used = self._solve(propagated, "noise-centric step SDP")
             info_status, info_solver = info.status, info.solver
         P_pred = symmetrize(propagated + Sw)
         K, P = unbiased_posterior(P_pred, self.C, Sv, self.G)
-        return NoiseCentricSolution(Sw, Sv, P_pred, P, K, float(np.trace(P)), sdp_value, info_status, info_solver, dt)
+        return NoiseCentricSolution(Sw, Sv, P_pred, P, K, float(np.trace(P)), sdp_value, info_status, info_solver, dt,
+                                    used)
 
     def stationary(self, *, tol: float = 1e-14, max_iter: int = 10_000) -> NoiseCentricSolution:
         """The stationary SDP: the constant robust gain against stationary noise covariances.
@@ -261,14 +271,14 @@ class NoiseCentricSDP:
         if closed is not None:
             Sw, Sv = closed
             X = None
-            sdp_value, status, solver, dt = np.nan, "closed_form", "", 0.0
+            sdp_value, status, solver, dt, used = np.nan, "closed_form", "", 0.0, None
         else:
-            Sw, Sv, X, sdp_value, info, dt = self._solve(None, "stationary noise-centric SDP")
+            Sw, Sv, X, sdp_value, info, dt, used = self._solve(None, "stationary noise-centric SDP")
             status, solver = info.status, info.solver
         P = self._fixed_point(Sw, Sv, X, tol, max_iter)
         P_pred = symmetrize(self.A @ P @ self.A.T + Sw)
         K, P = unbiased_posterior(P_pred, self.C, Sv, self.G)
-        return NoiseCentricSolution(Sw, Sv, P_pred, P, K, float(np.trace(P)), sdp_value, status, solver, dt)
+        return NoiseCentricSolution(Sw, Sv, P_pred, P, K, float(np.trace(P)), sdp_value, status, solver, dt, used)
 
     def _fixed_point(self, Sw, Sv, X0, tol, max_iter) -> np.ndarray:
         """``X = post(A X A^T + Sw, Sv)`` from the SDP's ``X`` (or from ``Sw``)."""

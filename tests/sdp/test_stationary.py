@@ -363,3 +363,33 @@ def test_the_limit_is_the_stationary_sdp_when_the_balls_have_a_largest_member(ca
     st = NoiseCentricSDP(A, C, Q, R, sets).stationary()
     assert _rel(last.gain, st.gain) < 1e-6
     assert _rel(res.P[-1], st.P) < 1e-6
+
+
+def test_an_ill_conditioned_em_nominal_is_solved_and_checked():
+    """The EM estimate of experiment 61 of Jang, Hakobyan & Yang's regret study (their seeds;
+    eigenvalues 1e-4 .. 1.07): Clarabel stopped ``optimal_inaccurate`` at every tolerance down to
+    1e-8 and SCS too, so the stationary SDP raised; the ladder's last tolerance, 1e-7 (about MOSEK's
+    default), solves it, and the answer is checked against the SDP-free first-order fixed point."""
+    A = np.array([[1.0, 0.2, 0.0, 0.0], [0.0, 0.2, 0.2, 0.0], [0.0, 0.0, 0.2, 0.2], [0.0, 0.0, 0.0, -1.0]])
+    C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    Q = np.array([[0.0038573898440799077, -0.04167569495888383, 0.011437539654859786, -0.044641953264060785],
+                  [-0.04167569495888383, 0.5219574670278314, -0.14620512657570142, 0.5002009133053053],
+                  [0.011437539654859786, -0.14620512657570142, 0.04125223684903378, -0.1379304161081923],
+                  [-0.044641953264060785, 0.5002009133053053, -0.1379304161081923, 0.5336818032106884]])
+    R = np.array([[0.00010357819442375738, 2.124050101436169e-05], [2.124050101436169e-05, 0.00022608562585242295]])
+    sets = NoiseCentricSet(WassersteinSet(0.01), WassersteinSet(0.01))
+    st = NoiseCentricSDP(A, C, Q, R, sets).stationary()
+    assert st.status == "optimal" and st.tolerance == 1e-7
+    for Sig, N in ((st.Sigma_w, Q), (st.Sigma_v, R)):
+        assert gelbrich_distance(Sig, N) <= 0.01 * (1 + 1e-5)
+    Sw, Sv = Q, R  # the stationary first-order fixed point (test above), no SDP
+    for _ in range(2000):
+        K, _ = unbiased_posterior(scipy.linalg.solve_discrete_are(A.T, C.T, Sw, Sv), C, Sv)
+        new = _oracle_pair(_weights(A, C, K)[1], Q, R, 0.01, 0.01)
+        done = max(_rel(new[0], Sw), _rel(new[1], Sv)) < 1e-13
+        Sw, Sv = new
+        if done:
+            break
+    K, P = unbiased_posterior(scipy.linalg.solve_discrete_are(A.T, C.T, Sw, Sv), C, Sv)
+    assert st.value == pytest.approx(np.trace(P), rel=1e-6)
+    assert _rel(st.gain, K) < 1e-4
