@@ -18,8 +18,10 @@ largest-trace member of the process set.
 
 :func:`~drise_opt.filters.steady_state.steady_state` of this filter is the *stationary SDP*
 (:meth:`~drise_opt.sdp.stationary.NoiseCentricSDP.stationary`); ``solver="fixed-point"`` iterates
-the per-step problem instead. The two agree for moment sets and differ for Gelbrich balls
-(``papers/steady_state/README.md``).
+the per-step problem instead. The two agree for moment sets (and scalar Gelbrich balls) and differ
+for Gelbrich balls on matrices, also inside the papers' convergence bounds: the per-step adversary
+maximises one step's trace, the stationary one the stationary trace (``papers/steady_state/README.md``;
+``papers/derivations/steady_state.md``, Section 5).
 """
 
 from __future__ import annotations

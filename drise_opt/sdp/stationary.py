@@ -24,10 +24,12 @@ linear in ``(X, Sigma_w, Sigma_v)`` (``papers/derivations/steady_state.md``, Sec
 ``stationary``
     the same with ``P^- = A X A^T + Sigma_w``: one SDP (Jang, Hakobyan & Yang 2025 for KF-type
     filters; new here for the unbiased, unknown-input ones) whose gain is the constant robust gain
-    against stationary noise covariances. For moment sets it is the limit of the per-step
-    recursion; for Gelbrich balls we find that it is *not* in our examples (0.03-5 % apart in the
-    gain, ``papers/steady_state/README.md``), where the paper states convergence of the DR Riccati
-    iteration to it (under sufficient conditions we have not checked against these examples).
+    against stationary noise covariances. For moment sets (and any set with a Loewner-largest
+    member) it is the limit of the per-step recursion; for Gelbrich balls on matrices it is *not*,
+    even inside the papers' sufficient radius bounds (:func:`convergence_radii`), where the papers
+    state convergence of the DR Riccati iteration to it: the per-step pair maximises the one-step
+    weights ``(F^T F, K^T K)``, the stationary pair the stationary weights ``(F^T W F, K^T W K)``,
+    ``W = sum_k ((F A)^k)^T (F A)^k`` (``papers/derivations/steady_state.md``, Section 5).
 
 The optimal ``(Sigma_w, Sigma_v)`` are taken from the SDP; the posterior, the prior and the gain
 are then recomputed in closed form from them (``X`` by iterating its own fixed point to 1e-14
