@@ -45,6 +45,7 @@ __all__ = [
     "UnstableSteadyStateError",
     "kalman_dare",
     "dre_dare",
+    "input_decoupled_pair",
     "steady_state",
     "fixed_point",
     "SS_TOL",
@@ -158,6 +159,37 @@ def _pbh_check(A: np.ndarray, B: np.ndarray, *, what: str, strict_unit: bool) ->
                 f"no stabilising stationary solution: {what} fails at the eigenvalue {lam:.6g} "
                 f"(|lambda| = {mod:.6g}; PBH rank deficient, smallest singular value {sv[-1]:.3g})"
             )
+
+
+def input_decoupled_pair(A: np.ndarray, C: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pair whose detectability an unbiased (ISE/DRISE-type) steady state needs.
+
+    Every gain with ``(I - K C) G = 0`` is ``K = G F^+ + W U^T`` (``F = C G`` of rank ``p``, ``U`` an
+    orthonormal basis of ``null(F^T)``), so the stationary error dynamics ``(I - K C) A`` are
+    ``A_bar - W C_bar`` with ``A_bar = (I - G F^+ C) A`` and ``C_bar = U^T C A``
+    (``papers/derivations/steady_state.md``, Section 2): a Schur unbiased gain exists iff
+    ``(A_bar, C_bar)`` is detectable, a condition on the system alone. Its undetectable modes are
+    the invariant zeros of ``(A, G, C)`` on or outside the unit circle (without ``l > p`` spare
+    outputs, ``C_bar`` is empty and ``A_bar`` itself must be Schur).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    C : ndarray, shape (l, n)
+    G : ndarray, shape (n, p)
+        Unknown-input matrix (``rank(C G) = p``).
+
+    Returns
+    -------
+    (A_bar, C_bar) : ndarrays, shapes (n, n) and (l - p, n)
+    """
+    A, C, G = (np.asarray(M, dtype=float) for M in (A, C, G))
+    F = C @ G
+    if np.linalg.matrix_rank(F) < G.shape[1]:
+        raise RankConditionError(f"rank(C G) must equal p = {G.shape[1]} for an unbiased steady state")
+    Abar = (np.eye(A.shape[0]) - G @ np.linalg.pinv(F) @ C) @ A
+    U = scipy.linalg.null_space(F.T)
+    return Abar, U.T @ C @ A
 
 
 def kalman_dare(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -362,7 +394,9 @@ def steady_state(estimator: Any, *, solver: str = "auto", tol: float | None = No
     ParameterRangeError
         A time-varying system or per-trial parameters.
     RankConditionError
-        The DARE's existence conditions fail (KF, DRE with ``i_min = 1``).
+        The DARE's existence conditions fail (KF, DRE with ``i_min = 1``), or, with an unknown
+        input, the input-decoupled pair is not detectable (:func:`input_decoupled_pair`: no
+        unbiased gain stabilises the error; checked before any iteration).
     NumericalError
         The fixed-point iteration does not converge.
     """
@@ -374,6 +408,10 @@ def steady_state(estimator: Any, *, solver: str = "auto", tol: float | None = No
 
     if solver not in SOLVERS:
         raise ParameterRangeError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    if estimator.p and H.G is not None:  # a priori: an unbiased gain must be able to stabilise
+        Abar, Cbar = input_decoupled_pair(H.A, H.C, H.G)
+        _pbh_check(Abar.T, Cbar.T, what="detectability of the input-decoupled pair ((I - G F^+ C) A, U^T C A)",
+                   strict_unit=False)
     iters, rate = 0, math.nan
     auto = solver == "auto"
     hook = getattr(estimator, "_steady_state", None)

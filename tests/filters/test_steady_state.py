@@ -449,3 +449,27 @@ def test_extended_filters_are_refused():
         SteadyState(ekf)
     with pytest.raises(ParameterRangeError):
         steady_state(ekf)
+
+
+def test_an_unstable_invariant_zero_is_refused_a_priori():
+    """(A, G, C) with an invariant zero at 1.5 (A itself stable, l = p): no unbiased gain can
+    stabilise the error, and steady_state says so before iterating (it used to iterate into an
+    overflow and fail with a message about M_k)."""
+    from drise_opt.filters.steady_state import input_decoupled_pair
+
+    A = np.array([[0.5, 0.0], [-1.0, 0.5]])
+    C, G = np.array([[1.0, 1.0]]), np.array([[1.0], [0.0]])
+    Abar, Cbar = input_decoupled_pair(A, C, G)
+    assert Cbar.shape == (0, 2)
+    np.testing.assert_allclose(sorted(np.abs(np.linalg.eigvals(Abar))), [0.0, 1.5], atol=1e-12)
+    s = do.LTVSystem(A=A, C=C, Q=0.1 * np.eye(2), R=0.1 * np.eye(1), G=G)
+    for f in (do.ISE(s, np.zeros(2), np.eye(2)), do.DRISE(s, np.zeros(2), np.eye(2))):
+        with pytest.raises(RankConditionError, match="input-decoupled pair"):
+            steady_state(f)
+    # with a spare output that sees the zero's direction the pair is detectable, and the steady
+    # state exists with error dynamics A_bar - W C_bar Schur
+    C2 = np.array([[1.0, 1.0], [0.0, 1.0]])
+    s2 = do.LTVSystem(A=A, C=C2, Q=0.1 * np.eye(2), R=0.1 * np.eye(2), G=G)
+    sol = steady_state(do.ISE(s2, np.zeros(2), np.eye(2)))
+    assert sol.is_schur
+    np.testing.assert_allclose(sol.gain @ C2 @ G, G, atol=1e-12)
