@@ -54,6 +54,7 @@ GENERATED_TITLES = {
     "papers/wang_ye_2022/table": "Wang & Ye (2022): the full table of `run.py`",
     "papers/steady_state/gap": "Steady state: the per-step limit against the stationary SDP",
     "papers/steady_state/minimax": "Steady state: the minimax check of the stationary gain",
+    "papers/steady_state/jhy_regret_table": "Steady state: the regret table of `jhy_regret.py`",
 }
 
 
