@@ -11,9 +11,13 @@ SDP, on
 * their convergence example (A = [[0.1, 1], [0, 1.2]], C = [1, -1], Q = I, R = 1: the system of
   the repository's ``convergence_check.py`` for the steady-state paper),
 * their 4-state double integrator (dt = 0.2, C measures the positions, Q = R = 0.01 I),
-* the 2-state example of the DRISE reliability issue (Q = R = 0.1 I).
+* the 2-state example of the DRISE reliability issue (Q = R = 0.1 I);
 
-    python papers/steady_state/run.py          # writes papers/steady_state/gap.md (about a minute)
+at the radii 0.01 .. 0.3 on both balls and at the papers' own sufficient radius bounds for the
+convergence of the per-step iteration (:func:`drise_opt.sdp.stationary.convergence_radii`, which
+also writes the bounds into the second table).
+
+    python papers/steady_state/run.py          # writes papers/steady_state/gap.md (a few minutes)
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import numpy as np
 import drise_opt as do
 from drise_opt.ambiguity import NoiseCentricSet
 from drise_opt.sdp.runner import run_problem
-from drise_opt.sdp.stationary import NoiseCentricSDP, unbiased_posterior
+from drise_opt.sdp.stationary import NoiseCentricSDP, convergence_radii, unbiased_posterior
 
 HERE = Path(__file__).resolve().parent
 
@@ -81,38 +85,58 @@ def _iterate(step, P0, tol=1e-9, max_iter=300):
     return P, K, max_iter
 
 
+def _noise_row(name, A, C, Q, R, rw, rv, label):
+    sets = NoiseCentricSet(do.WassersteinSet(rw), do.WassersteinSet(rv))
+    sdp = NoiseCentricSDP(A, C, Q, R, sets)
+    try:
+        st = sdp.stationary()
+        Pl, Kl, it = _iterate(lambda P: (lambda s: (s.P, s.gain))(sdp.step(A @ P @ A.T)), st.P)
+    except do.errors.SolverFailure:
+        return (name, "noise-centric", label, np.nan, np.nan, 0, np.nan)  # reported as a failure
+    return (name, "noise-centric", label, float(np.trace(st.P)), float(np.trace(Pl)), it,
+            float(np.abs(Kl - st.gain).max() / np.abs(st.gain).max()))
+
+
+def _prior_row(name, A, C, Q, R, r, label):
+    try:
+        Ps, Ks = _prior_ball_sdp(A, C, Q, R, r)
+        Pl, Kl, it = _iterate(lambda P: _prior_ball_sdp(A, C, Q, R, r, P), Ps)
+    except do.errors.SolverFailure:
+        return (name, "prior-centric", label, np.nan, np.nan, 0, np.nan)  # reported as a failure
+    return (name, "prior-centric", label, float(np.trace(Ps)), float(np.trace(Pl)), it,
+            float(np.abs(Kl - Ks).max() / np.abs(Ks).max()))
+
+
 def gap_rows(radii=(0.01, 0.03, 0.1, 0.3)):
-    rows = []
+    rows, bounds = [], []
     for name, (A, C, Q, R) in systems().items():
+        b = convergence_radii(A, C, Q, R)
+        bounds.append((name, b))
         for r in radii:
-            # noise-centric: Gelbrich balls of radius r on Q and on R
-            sets = NoiseCentricSet(do.WassersteinSet(r), do.WassersteinSet(r))
-            sdp = NoiseCentricSDP(A, C, Q, R, sets)
-            st = sdp.stationary()
-            Pl, Kl, it = _iterate(lambda P: (lambda s: (s.P, s.gain))(sdp.step(A @ P @ A.T)), st.P)
-            rows.append((name, "noise-centric", r, float(np.trace(st.P)), float(np.trace(Pl)), it,
-                         float(np.abs(Kl - st.gain).max() / np.abs(st.gain).max())))
-            # prior-centric (the steady-state paper, theta_v = 0)
-            try:
-                Ps, Ks = _prior_ball_sdp(A, C, Q, R, r)
-                Pl, Kl, it = _iterate(lambda P: _prior_ball_sdp(A, C, Q, R, r, P), Ps)
-                rows.append((name, "prior-centric", r, float(np.trace(Ps)), float(np.trace(Pl)), it,
-                             float(np.abs(Kl - Ks).max() / np.abs(Ks).max())))
-            except do.errors.SolverFailure:
-                rows.append((name, "prior-centric", r, np.nan, np.nan, 0, np.nan))  # reported as a failure
+            rows.append(_noise_row(name, A, C, Q, R, r, r, f"{r:g}"))  # Gelbrich balls of radius r on Q and R
+            rows.append(_prior_row(name, A, C, Q, R, r, f"{r:g}"))  # the steady-state paper, theta_v = 0
             print(rows[-2], rows[-1], file=sys.stderr)
-    return rows
+        rows.append(_noise_row(name, A, C, Q, R, b.theta_w, b.theta_v,
+                               f"their bound ({b.theta_w:.3g}, {b.theta_v:.3g})"))
+        if b.theta_x is not None:
+            rows.append(_prior_row(name, A, C, Q, R, b.theta_x, f"their bound {b.theta_x:.3g}"))
+        print(rows[-2], rows[-1], file=sys.stderr)
+    return rows, bounds
 
 
 def main() -> str:
-    rows = gap_rows()
-    lines = ["| system | ball | radius | tr P, stationary SDP | tr P, per-step limit | steps | gain gap (rel, max entry) |",
-             "|---|---|---|---|---|---|---|"]
+    rows, bounds = gap_rows()
+    lines = ["| system | phi_T | theta_w bound | theta_v bound | theta_x bound (prior-centric) |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {name} | {b.phi:.4g} | {b.theta_w:.3g} | {b.theta_v:.3g} | "
+              f"{'none' if b.theta_x is None else f'{b.theta_x:.3g}'} |" for name, b in bounds]
+    lines += ["", "| system | ball | radius | tr P, stationary SDP | tr P, per-step limit | steps "
+              "| gain gap (rel, max entry) |", "|---|---|---|---|---|---|---|"]
     for name, kind, r, ts, tl, it, g in rows:
         if not it:
-            lines.append(f"| {name} | {kind} | {r:g} | SDP not solved (Clarabel and SCS: optimal_inaccurate) | | | |")
+            lines.append(f"| {name} | {kind} | {r} | SDP not solved (Clarabel and SCS: optimal_inaccurate) | | | |")
             continue
-        lines.append(f"| {name} | {kind} | {r:g} | {ts:.6g} | {tl:.6g} | {it} | {g:.2e} |")
+        lines.append(f"| {name} | {kind} | {r} | {ts:.6g} | {tl:.6g} | {it} | {g:.2e} |")
     text = "\n".join(lines)
     (HERE / "gap.md").write_text("Generated by `python papers/steady_state/run.py`.\n\n" + text + "\n")
     print(text)
