@@ -105,7 +105,7 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # pragma: no cover - Python 3.10
-        import tomli as tomllib  # type: ignore[import-not-found]  # not a dependency: absent on 3.10 unless installed
+        import tomli as tomllib  # type: ignore[import-not-found]  # declared for Python < 3.11 (pyproject.toml)
     try:
         raw = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:

@@ -186,7 +186,7 @@ class ExtendedSetFilter(ExtendedEstimator):
             ws, opts = wasserstein_options(radius, "frank-wolfe", "sqrt", *_fw_defaults())
             if kind == "WKF":  # Gelbrich ball on the joint of (x_k, y_k), Frank-Wolfe
                 self._kernel, self._params = WASSERSTEIN_KERNEL, dict(radius=ws.radius, sdp=None, **opts)
-            else:  # Algorithm 1, Steps 1-3 (lines 3-9), then the ball's update of (e*, s)
+            else:  # Algorithm 1, Steps 1-3 (lines 4-10), then the ball's update of (e*, s)
                 self._kernel = WASSERSTEIN_DRISE_KERNEL
                 self._params = dict(radius=ws.radius, tol=opts["tol"], max_iter=opts["max_iter"], rank_rtol=RANK_RTOL)
         elif kind in ("KLKF", "KL-DRISE"):

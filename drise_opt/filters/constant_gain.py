@@ -5,8 +5,8 @@ wrapped estimator (per trial when its parameters are per trial) and then runs
 
     r   = y - C x^-                                   (x^- = A x + B u, Algorithm 1 Step 1)
     r'  = Lc psi(Lc^{-1} r)  if clip_input, else r      (the extension's Step-2 clipping)
-    d   = M r',   s = Pi r'                             (lines 3-5 and 12 with stationary M)
-    x   = x^- + K0 r' + Lw psi(W s)                     (line 13 with stationary L S^{-1/2})
+    d   = M r',   s = Pi r'                             (lines 4-6 and 13 with stationary M)
+    x   = x^- + K0 r' + Lw psi(W s)                     (line 14 with stationary L S^{-1/2})
 
 with every matrix fixed at the stationary covariance: for the linear filters (KF, ISE, the
 Wasserstein and KL filters, DRE/DRISE with ``K = inf``) ``K0`` is the whole gain and the last term
@@ -124,13 +124,13 @@ def _robust_parts(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """``K0, Pi, W, Lw, Lc`` of clipped DRE/DRISE at the stationary ``P^-`` (the formulas of
     :func:`~drise_opt.filters.drise_update` / :func:`~drise_opt.filters.dre_update`, Algorithm 1
-    lines 3-14, evaluated once)."""
+    lines 4-15, evaluated once)."""
     C, R, G = H.C, H.R, H.G
     n, l = C.shape[1], C.shape[0]
     tx0, tv0 = float(params.get("theta2x", 1.0)), float(params.get("theta2v", 1.0))
     whitening, rank_rtol = params.get("whitening", "symmetric"), float(params.get("rank_rtol", RANK_RTOL))
     Lc = None
-    if G is None or "form" not in params:  # DRE (lines 10-14 without G)
+    if G is None or "form" not in params:  # DRE (lines 11-15 without G)
         Sx, Sv = tx0 * P_pred, tv0 * R
         L = Sx @ C.T
         S = C @ L + Sv
@@ -143,13 +143,13 @@ def _robust_parts(
             P_nom, R_nom, tx, tv = P_pred, R, tx0, tv0
         if params.get("clip_input", False):
             Lc = np.linalg.cholesky(C @ P_nom @ C.T + R_nom)
-        ie = input_estimate(np.zeros(n), P_nom, np.zeros(l), C, R_nom, G)  # lines 3-9
-        Sx, Sv = tx * ie.P_star, tv * R_nom  # line 10
+        ie = input_estimate(np.zeros(n), P_nom, np.zeros(l), C, R_nom, G)  # lines 4-10
+        Sx, Sv = tx * ie.P_star, tv * R_nom  # line 11
         L = Sx @ C.T - G @ (ie.M @ Sv)
         FM = C @ G @ ie.M
         Pi = np.eye(l) - FM
         CPC = C @ P_nom @ C.T
-        S = tx * (Pi @ CPC @ Pi.T) + tv * (Pi @ R_nom @ Pi.T) + (tx - tv) * (FM @ R_nom @ FM.T)  # line 11
+        S = tx * (Pi @ CPC @ Pi.T) + tv * (Pi @ R_nom @ Pi.T) + (tx - tv) * (FM @ R_nom @ FM.T)  # line 12
         K0 = G @ ie.M
         scale = float(np.trace(tx * CPC) + np.trace(tv * R_nom))
     fac = psd_factor(S, rank_rtol=rank_rtol, scale=scale)

@@ -233,7 +233,7 @@ def dre_dare(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, theta2x
     """Stationary covariances of DRE with ``i_min = 1`` (no contamination, or its covariance with
     ``i_min`` set to 1) as a DARE with scaled matrices (note, Section 2).
 
-    With ``Pi_k = theta2^x P^-_k`` (Algorithm 1, line 10 without ``G``), line 14 with ``i_min = 1``
+    With ``Pi_k = theta2^x P^-_k`` (Algorithm 1, line 11 without ``G``), line 15 with ``i_min = 1``
     is the Kalman posterior of the prior ``Pi_k`` and noise ``theta2^v R``, and the prediction gives
     ``Pi_{k+1} = (sqrt(theta2^x) A) P_k (sqrt(theta2^x) A)^T + theta2^x Q``: the Kalman filter of
     ``(sqrt(theta2^x) A, C, theta2^x Q, theta2^v R)``, a fading-memory filter.
