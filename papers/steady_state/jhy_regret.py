@@ -32,7 +32,7 @@ Two seedings:
 * ``--seeds independent``: fresh ``numpy.random.default_rng`` streams, an independent replication
   whose mean must agree with theirs within Monte Carlo error.
 
-    pip install pykalman                           # the authors' EM, needed here only
+    pip install -e ".[papers]"                     # pykalman, the authors' EM, needed here only
     python papers/steady_state/jhy_regret.py       # both seedings, writes jhy_regret.md (~10 min)
 """
 
@@ -115,7 +115,13 @@ def _raise_eigenvalues(S: np.ndarray, eps: float = 1e-4) -> np.ndarray:
 
 def em_nominal(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Their nominal covariances: pykalman's EM with their start, stopping rule and floor."""
-    from pykalman import KalmanFilter as EMFilter
+    try:
+        from pykalman import KalmanFilter as EMFilter
+    except ModuleNotFoundError as exc:
+        raise ModuleNotFoundError(
+            "jhy_regret.py needs pykalman (the authors' EM for the nominal covariances): "
+            'pip install -e ".[papers]"'
+        ) from exc
 
     kf = EMFilter(transition_matrices=A, observation_matrices=C, transition_covariance=np.eye(4),
                   observation_covariance=np.eye(2), transition_offsets=np.zeros(4),
