@@ -58,10 +58,95 @@ from .result import StepOutput
 
 #: Weight of the newest accepted input estimate in the gate's input centre (an exponential average).
 CENTRE_WEIGHT = 0.2
-#: Standard deviation of (one-step input estimate - centre) in units of one estimate's: the centre, an
-#: exponential average of independent estimates with weight lam, has variance lam / (2 - lam).
-_SCALE = float(np.sqrt(1.0 + CENTRE_WEIGHT / (2.0 - CENTRE_WEIGHT)))
-__all__ = ["PersistenceISE", "ExtendedPersistenceISE", "GatedPredictor", "gate_coordinates", "check_window"]
+__all__ = ["PersistenceISE", "ExtendedPersistenceISE", "GatedPredictor", "gate_coordinates", "check_window",
+           "centre_width", "centre_estimate", "centre_update"]
+
+
+def centre_width(p: int) -> int:
+    """Width of the input centre's memory: ``eta`` (p), ``Lambda`` (p x p), ``Omega`` (p x p).
+
+    Parameters
+    ----------
+    p : int
+        Dimension of the unknown input.
+    """
+    return p + 2 * p * p if p else 0
+
+
+def _centre_parts(centre: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    B = centre.shape[0]
+    return centre[:, :p], centre[:, p:p + p * p].reshape(B, p, p), centre[:, p + p * p:].reshape(B, p, p)
+
+
+def centre_estimate(centre: np.ndarray, p: int, rank_rtol: float = RANK_RTOL) -> tuple[np.ndarray, np.ndarray]:
+    """The centre ``d_c = Lambda^+ eta`` and its covariance ``V = Lambda^+ Omega Lambda^+`` (derivation, step 3).
+
+    ``Lambda`` is a discounted sum of the information ``T_F^T T_F`` of the accepted input coordinates;
+    its pseudo-inverse keeps the eigenvalues above ``rank_rtol`` times the largest (a direction in which
+    no step carried information has ``d_c = 0`` and ``V = 0`` there: it is tested as a change from 0).
+
+    Parameters
+    ----------
+    centre : ndarray, shape (B, centre_width(p))
+        The memory (``eta``, ``Lambda``, ``Omega``).
+    p : int
+        Dimension of the unknown input.
+    rank_rtol : float
+        Relative eigenvalue tolerance of the pseudo-inverse.
+
+    Returns
+    -------
+    d_c : ndarray, shape (B, p)
+    V : ndarray, shape (B, p, p)
+    """
+    eta, Lam, Om = _centre_parts(centre, p)
+    w, U = np.linalg.eigh(0.5 * (Lam + mT(Lam)))
+    top = np.max(w, axis=-1, keepdims=True)
+    keep = (w > rank_rtol * top) & (w > 0)
+    inv = np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)
+    Lp = (U * inv[..., None, :]) @ mT(U)
+    return mv(Lp, eta), Lp @ Om @ Lp
+
+
+def centre_update(centre: np.ndarray, p: int, T_F: np.ndarray, c_acc: np.ndarray, lam: float,
+                  recentre: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """Advance the input centre by one accepted step (derivation, step 9).
+
+    ``eta <- (1 - lam) eta + lam T_F^T c~``, ``Lambda <- (1 - lam) Lambda + lam T_F^T T_F``,
+    ``Omega <- (1 - lam)^2 Omega + lam^2 T_F^T T_F``; on a release the sums restart from this step
+    (``lam = 1``); a trial with ``use`` False keeps its centre.
+
+    Parameters
+    ----------
+    centre : ndarray, shape (B, centre_width(p))
+        The memory before the step.
+    p : int
+        Dimension of the unknown input.
+    T_F : ndarray, shape (1 | B, p, p)
+        The step's triangular factor (:func:`gate_coordinates`).
+    c_acc : ndarray, shape (B, p)
+        The accepted (gated) input coordinates ``c~_{1..p} = T_F d_hat``.
+    lam : float
+        Weight of the newest step (:data:`CENTRE_WEIGHT`).
+    recentre : ndarray of bool, shape (B,)
+        Trials whose centre restarts from this step.
+    use : ndarray of bool, shape (B,)
+        Trials whose step carries an accepted input estimate.
+    """
+    B = centre.shape[0]
+    eta, Lam, Om = _centre_parts(centre, p)
+    TF = np.broadcast_to(T_F, (B, p, p))
+    info = mT(TF) @ TF
+    z = mv(mT(TF), c_acc)
+    lw = np.where(recentre, 1.0, lam)
+    a = (1.0 - lw)[:, None]
+    eta_n = a * eta + lw[:, None] * z
+    Lam_n = a[..., None] * Lam + lw[:, None, None] * info
+    Om_n = (a ** 2)[..., None] * Om + (lw ** 2)[:, None, None] * info
+    new = np.concatenate([eta_n, Lam_n.reshape(B, -1), Om_n.reshape(B, -1)], axis=1)
+    return np.where(use[:, None], new, centre)
+
+
 
 
 def check_window(window: Any) -> int | None:
@@ -160,23 +245,24 @@ class GatedPredictor:
         self.K, self.window, self.refilter = float(K), window, refilter
         self.n, self.l, self.iw = n, l, inner_width
         self.theta2x, self.theta2v = theta2x, theta2v
+        self.rank_rtol = float(params.get("rank_rtol", RANK_RTOL))
         self._next: np.ndarray | None = None
         self._n_clipped: np.ndarray | None = None
 
-    # -- memory layout: [inner aux | run lengths (l) | pending corrections (l n) | accepted d (p)] --
+    # -- memory layout: [inner aux | run lengths (l) | pending corrections (l n) | centre (p + 2 p p)] --
     def _split(self, aux: Any, B: int) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray]:
         n, l, p, iw = self.n, self.l, self.p, self.iw
         if aux is None:
-            aux = np.zeros((B, iw + l * (1 + n) + p))
+            aux = np.zeros((B, iw + l * (1 + n) + centre_width(p)))
         inner = aux[:, :iw] if iw else None
         run = aux[:, iw:iw + l]
         delta = aux[:, iw + l:iw + l + l * n].reshape(B, l, n)
-        d_prev = aux[:, iw + l + l * n:]
-        return inner, run, delta, d_prev
+        centre = aux[:, iw + l + l * n:]
+        return inner, run, delta, centre
 
-    def _join(self, inner: Any, run: np.ndarray, delta: np.ndarray, d_prev: np.ndarray) -> np.ndarray:
+    def _join(self, inner: Any, run: np.ndarray, delta: np.ndarray, centre: np.ndarray) -> np.ndarray:
         B = run.shape[0]
-        parts = ([inner] if self.iw else []) + [run, delta.reshape(B, -1), d_prev]
+        parts = ([inner] if self.iw else []) + [run, delta.reshape(B, -1), centre]
         return np.concatenate(parts, axis=1)
 
     def _gain(self, P_pred: np.ndarray, m: StepMatrices, B: int) -> np.ndarray:
@@ -209,7 +295,7 @@ class GatedPredictor:
     # -- the predictor protocol ------------------------------------------------------------------
     def __call__(self, x, P, aux, i, y, u):
         B = x.shape[0]
-        inner_aux, run, delta, d_prev = self._split(aux, B)
+        inner_aux, run, delta, centre = self._split(aux, B)
         x_pred, P_pred, m, y_upd, invalid = self.inner(x, P, inner_aux, i, y, u)
         K, w, p = self.K, self.window, self.p
         n_clipped = np.zeros(B, dtype=int)
@@ -233,16 +319,18 @@ class GatedPredictor:
             except np.linalg.LinAlgError:  # a trial's covariance is no longer positive definite
                 invalid = dict(invalid)
                 invalid.update(self._bad_trials(P_pred, m, B))
-                self._pending = (run_new, delta_new, d_prev)
-                self._n_clipped, self._recentre = n_clipped, np.zeros(B, dtype=bool)
+                self._pending = (run_new, delta_new, centre)
+                self._n_clipped = n_clipped
                 return x_pred, P_pred, m, y_upd, invalid
             # centre b and scale s of the gate (item 2): the input coordinates test the change of the
-            # input against the accepted d_hat_(k-2), whose one-step estimate has the same variance
+            # input against the centre d_c, with the variance of c - T_F d_c (1 + T_F V T_F^T)
             b = np.zeros((B, self.l))
-            scale = np.ones(self.l)
+            scale = np.ones((B, self.l))
             if p:
-                b[:, :p] = mv(T_F, d_prev)
-                scale[:p] = _SCALE
+                d_c, V = centre_estimate(centre, p, self.rank_rtol)
+                b[:, :p] = mv(T_F, d_c)
+                scale[:, :p] = np.sqrt(1.0 + np.einsum("bij,bjk,bik->bi", np.broadcast_to(T_F, (B, p, p)), V,
+                                                       np.broadcast_to(T_F, (B, p, p))))
 
             def coords(xp: np.ndarray) -> np.ndarray:
                 r = np.where(gated[:, None], y_upd - mv(m.C, xp), 0.0)
@@ -279,10 +367,10 @@ class GatedPredictor:
                 delta_new = np.where(held[..., None], upd, 0.0)
             run_new = np.where(gated[:, None], run_new, 0.0)
             delta_new = np.where(gated[:, None, None], delta_new, 0.0)
-            self._recentre = np.any(released[:, :p], axis=-1) if p else None
-        else:
-            self._recentre = np.zeros(B, dtype=bool)
-        self._pending = (run_new, delta_new, d_prev)
+            if p:  # the centre advances with this step's accepted input coordinates (item 9)
+                centre = centre_update(centre, p, T_F, (c - e)[:, :p], CENTRE_WEIGHT,
+                                       np.any(released[:, :p], axis=-1), gated)
+        self._pending = (run_new, delta_new, centre)
         self._n_clipped = n_clipped
         return x_pred, P_pred, m, y_upd, invalid
 
@@ -299,13 +387,9 @@ class GatedPredictor:
         B = out.x.shape[0]
         inner_aux, _, _, _ = self._split(aux, B)
         inner_aux, out = self.inner.finish(inner_aux, out)
-        run_new, delta_new, d_prev = self._pending
-        if self.p:  # the centre: the accepted d_hat on a release, else an exponential average of it
-            d = np.asarray(out.d)
-            lam = np.where(self._recentre, 1.0, CENTRE_WEIGHT)[:, None]
-            d_prev = np.where(np.isfinite(d), (1.0 - lam) * d_prev + lam * d, d_prev)
+        run_new, delta_new, centre = self._pending
         n_clip = np.asarray(out.n_clipped) + self._n_clipped
-        return self._join(inner_aux, run_new, delta_new, d_prev), out._replace(n_clipped=n_clip)
+        return self._join(inner_aux, run_new, delta_new, centre), out._replace(n_clipped=n_clip)
 
 
 def _scalar(name: str, v: Any) -> float:
@@ -403,7 +487,7 @@ class PersistenceISE(Estimator):
 
     def _aux0(self, B: int) -> Any:
         n, l, _ = self._dims
-        return np.zeros((B, self._inner_width() + l * (1 + n) + self.p))
+        return np.zeros((B, self._inner_width() + l * (1 + n) + centre_width(self.p)))
 
     def reset(self) -> None:
         """Return to ``(x0, P0)`` at time 0, with an empty memory."""
@@ -472,4 +556,4 @@ class ExtendedPersistenceISE(ExtendedEstimator):
 
     def _aux0(self, B: int) -> Any:
         n, l, _ = self._dims
-        return np.zeros((B, l * (1 + n) + self.p))
+        return np.zeros((B, l * (1 + n) + centre_width(self.p)))

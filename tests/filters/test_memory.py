@@ -225,6 +225,51 @@ def test_beats_ise_and_drise_clearly_with_isolated_outliers():
         assert np.mean(pg[0] < t[ref][0]) >= 0.9
 
 
+def _fading_input_data(seed: int, N: int = 300, fade: tuple[int, int] = (100, 200), s_low: float = 1e-3):
+    """The demo with its first input column scaled by ``s_low`` on ``fade``: the input direction is almost
+    unobservable there (as ``d_beta`` is for a car at rest, whose column of G is proportional to v)."""
+    H = linear_target().horizon(0, 1)
+    A, G0, Q, R = H.A[0], H.G[0], H.Q[0], H.R[0]
+    s = np.ones(N + 1)
+    s[fade[0]:fade[1]] = s_low
+    Gs = np.stack([G0 * np.array([sk, 1.0]) for sk in s])
+    system = LTVSystem(A=A, C=np.eye(4), Q=Q, R=R, G=Gs)
+    rng = np.random.default_rng(seed)
+    d = np.array([2.0, 4.0])
+    x, X, Y = X0.copy(), [], []
+    for k in range(N):
+        x = A @ x + Gs[k] @ d + rng.multivariate_normal(np.zeros(4), Q)
+        X.append(x)
+        Y.append(x + rng.multivariate_normal(np.zeros(4), R))
+    return system, np.array(X), np.array(Y)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_a_weakly_observable_input_direction_does_not_corrupt_the_centre(seed):
+    """The vehicle derailment, reduced: while an input direction is almost unobservable its one-step estimates
+    are huge; the centre must weight them by their information (T_F^T T_F), or, once the direction is
+    observable again, T_F d_c is a gate offset of thousands of sigma and clipping towards it throws the state
+    away (the former centre, a plain average of d_hat: maximum state error 14 and 26 on seeds 0 and 1, ISE 0.8)."""
+    system, X, Y = _fading_input_data(seed)
+    ise = ISE(system, X0, P0).run(Y)
+    pg = PersistenceISE(system, X0, P0).run(Y)
+    assert np.abs(pg.x - X).max() < 1.5 * np.abs(ise.x - X).max()
+    assert rmse(pg.x - X) < 1.05 * rmse(ise.x - X)
+
+
+def test_the_vehicle_runs_that_derailed_stay_on_the_road():
+    """Vehicle, input (0.2 rad, 4 m/s^2), 5 % outliers of 10 sigma, seed 0: runs 4 and 9 left the road with the
+    former centre (RMSE(x) 31 and 135, ISE 0.98 and 1.04). The car stops there (d_a = -4 m/s^2 beats the
+    controller's 3 m/s^2), and at rest d_beta is unobservable (mechanism: the test above)."""
+    from drise_opt.experiments import VehicleExperiment, run
+
+    cfg = VehicleExperiment(methods=("ISE", "PG-ISE"), d_amplitude=(0.2, 4.0), outlier_prob=0.05)
+    out = run(cfg, runs=[4, 9], seed=0)
+    t = out.runs.pivot(index="run", columns="method", values="rmse_x")
+    assert not out.runs.failed.any()
+    assert np.all(t["PG-ISE"] < t["ISE"])  # measured 0.58 and 0.60 vs 0.98 and 1.04
+
+
 def test_extended_equals_linear_on_a_linear_model():
     """ExtendedPersistenceISE on a linear CasadiModel is PersistenceISE (outliers added, so the gate acts)."""
     import casadi as ca
