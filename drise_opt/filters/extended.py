@@ -61,6 +61,7 @@ from ..linalg import (
 )
 from .common import StepMatrices
 from .drise import FORMS
+from .engine import Predictor
 from .estimators import DRE_KERNEL, DRISE_KERNEL, ISE_KERNEL, KF_KERNEL, Estimator, check_rank_rtol, robust_options
 from .result import StepOutput
 
@@ -285,7 +286,7 @@ class ExtendedEstimator(Estimator):
         """Dimension of the estimated unknown input (0 for EKF and extended DRE)."""
         return self.model.p if self.uses_input else 0
 
-    def _predictor(self, N: int, k0: int = 0) -> ExtendedPredictor:
+    def _predictor(self, N: int, k0: int = 0) -> Predictor:
         return ExtendedPredictor(self, k0)
 
     def compiled_spec(self) -> None:

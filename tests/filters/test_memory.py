@@ -146,6 +146,14 @@ def test_bad_parameters_are_typed_errors():
         PersistenceISE(system, np.zeros(2), np.eye(2), refilter=1)
     with pytest.raises(ParameterRangeError, match=r"contamination\.K must be a scalar"):
         PersistenceISE(system, np.zeros(2), np.eye(2), contamination=Contamination(eps=[0.05, 0.1]))
+    with pytest.raises(ArgumentTypeError, match="confirm"):
+        PersistenceISE(system, np.zeros(2), np.eye(2), confirm="yes")
+    for v in (0.0, -1.0, True, "3"):
+        with pytest.raises(ParameterRangeError, match="consistency"):
+            PersistenceISE(system, np.zeros(2), np.eye(2), consistency=v)
+    for v in (0, 2.5, True):
+        with pytest.raises(ParameterRangeError, match="hold"):
+            PersistenceISE(system, np.zeros(2), np.eye(2), hold=v)
     with pytest.raises(ParameterRangeError, match="rank_rtol"):
         PersistenceISE(system, np.zeros(2), np.eye(2), rank_rtol=2.0)
     with pytest.raises(DimensionError, match="Y"):
@@ -268,6 +276,63 @@ def test_the_vehicle_runs_that_derailed_stay_on_the_road():
     t = out.runs.pivot(index="run", columns="method", values="rmse_x")
     assert not out.runs.failed.any()
     assert np.all(t["PG-ISE"] < t["ISE"])  # measured 0.58 and 0.60 vs 0.98 and 1.04
+
+
+def test_the_centre_is_a_discounted_weighted_least_squares_estimate():
+    """centre_update / centre_estimate against a direct weighted least squares (lstsq on stacked rows) for
+    d_c, and against a Monte Carlo of that estimator for its covariance V; a restart drops the past."""
+    from drise_opt.filters.memory import CENTRE_WEIGHT, centre_estimate, centre_update, centre_width
+
+    rng = np.random.default_rng(5)
+    p, steps, lam, restart = 2, 12, CENTRE_WEIGHT, 4
+    TFs = [np.triu(rng.standard_normal((p, p))) + 2.0 * np.eye(p) for _ in range(steps)]
+    TFs[7] = TFs[7] * np.array([[1e-9], [1.0]])  # a step that carries no information on the first direction
+    d_true = np.array([0.7, -1.3])
+    M = 4000
+    C = np.stack([np.stack([T @ d_true for T in TFs])] * M) + rng.standard_normal((M, steps, p))
+    centre = np.zeros((M, centre_width(p)))
+    for t in range(steps):
+        centre = centre_update(centre, p, TFs[t][None], C[:, t], lam, np.full(M, t == restart), np.ones(M, bool))
+    d_c, V = centre_estimate(centre, p)
+    w = np.array([0.0 if t < restart else (1.0 if t == restart else lam) * (1 - lam) ** (steps - 1 - t)
+                  for t in range(steps)])
+    rows = np.concatenate([np.sqrt(w[t]) * TFs[t] for t in range(steps)])
+    for j in range(3):
+        rhs = np.concatenate([np.sqrt(w[t]) * C[j, t] for t in range(steps)])
+        np.testing.assert_allclose(d_c[j], np.linalg.lstsq(rows, rhs, rcond=None)[0], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(V[0], np.cov(d_c.T), rtol=0.1, atol=0.01)  # V is the estimator's covariance
+
+
+def test_an_outlier_burst_along_the_input_is_not_taken_for_an_input_change():
+    """Three equal outliers of 10 sigma on v_x (rows 150-152), no input: the plain run-length rule releases
+    them as an input change (max state error 1.8-2.5 in rows 148-170); the confirmation (the branch that
+    accepted the run sees the input back at its old level) keeps them clipped (0.9-1.6; mean 0.59x)."""
+    sc = LinearScenario(d_amplitude=(0.0, 0.0), outlier_prob=0.0, steps=300)
+    _, X, Y, _ = _demo(5, 1, d_amplitude=(0.0, 0.0), outlier_prob=0.0, steps=300)
+    Y = Y.copy()
+    Y[:, 150:153, 2] += 10.0 * np.sqrt(sc.r_vel)
+    system = linear_target(sc)
+    err = {}
+    for conf in (False, True):
+        x = PersistenceISE(system, X0, P0, confirm=conf).run(Y).x
+        err[conf] = np.abs(x[:, 148:170] - X[:, 148:170]).max(axis=(1, 2))
+    assert np.all(err[True] < err[False]) and err[True].mean() < 0.7 * err[False].mean()
+
+
+def test_dense_large_outliers_with_a_small_input_are_no_longer_let_through():
+    """The losing regime of the first version: input (0.05, 1), 10 % outliers of 30 sigma, 40 runs. The plain
+    run-length rule (confirm=False) is 3.0x DRISE (clip d) in RMSE(x) (measured 1.22 vs 0.41); with the
+    confirmation at most 1.35x (measured 1.19x at window 3, 100 runs)."""
+    from drise_opt.experiments.estimators import linear_estimators
+
+    sc = LinearScenario(d_amplitude=(0.05, 1.0), outlier_prob=0.1, outlier_size=30.0)
+    system, X, Y, D = _demo(40, 0, d_amplitude=(0.05, 1.0), outlier_prob=0.1, outlier_size=30.0)
+    clip = linear_estimators(sc, ("DRISE (clip d)",))["DRISE (clip d)"](system, X0, P0).run(Y, keep=("x", "d"))
+    ref = rmse(clip.x - X).mean()
+    plain = rmse(PersistenceISE(system, X0, P0, confirm=False).run(Y, keep=("x", "d")).x - X).mean()
+    new = rmse(PersistenceISE(system, X0, P0).run(Y, keep=("x", "d")).x - X).mean()
+    assert plain > 2.0 * ref
+    assert new < 1.35 * ref
 
 
 def test_extended_equals_linear_on_a_linear_model():
