@@ -131,7 +131,7 @@ def gate_settings(contamination: Contamination, window: int | None, state_set: M
     consistency : float
         Positive bound of the confirmation.
     hold : int or None
-        Release a run of this many steps without confirmation; ``None``: ``2 * window``.
+        Release a run of this many steps without confirmation; ``None``: ``window + 2``.
     rank_rtol : float
         The kernel's rank tolerance.
     has_input : bool
@@ -150,8 +150,8 @@ def gate_settings(contamination: Contamination, window: int | None, state_set: M
     check_rank_rtol(rank_rtol)
     w = check_window(window)
     if hold is not None and (isinstance(hold, bool) or not isinstance(hold, (int, np.integer)) or hold < 1):
-        raise ParameterRangeError(f"hold must be a positive integer or None (2 * window), got {hold!r}")
-    hold_steps = float(hold) if hold is not None else (2.0 * w if w is not None else np.inf)
+        raise ParameterRangeError(f"hold must be a positive integer or None (window + 2), got {hold!r}")
+    hold_steps = float(hold) if hold is not None else (w + 2.0 if w is not None else np.inf)
     tx = _scalar("state_set.theta2", state_set.theta2)
     tv = _scalar("noise_set.theta2", noise_set.theta2)
     i_min = _scalar("contamination.i_min", contamination.i_min) if huber_covariance else 1.0
@@ -166,15 +166,15 @@ def gate_settings(contamination: Contamination, window: int | None, state_set: M
 
 
 def memory_width(n: int, l: int, p: int) -> int:
-    """Width of the gate's per-trial memory: run lengths and run starts (``l`` each), pending
-    corrections (``l x n``) and the input centre (:func:`centre_width`).
+    """Width of the gate's per-trial memory: run lengths, run starts and accepted-run flags (``l``
+    each), pending corrections (``l x n``) and the input centre (:func:`centre_width`).
 
     Parameters
     ----------
     n, l, p : int
         State, measurement and unknown-input dimensions.
     """
-    return l * (2 + n) + centre_width(p)
+    return l * (3 + n) + centre_width(p)
 
 
 def centre_width(p: int) -> int:
@@ -346,25 +346,26 @@ class GatedPredictor:
                  n: int, l: int, p: int = 0, inner_width: int = 0) -> None:
         self.inner, self.kernel, self.params, self.gate = inner, kernel, params, gate
         self.n, self.l, self.p, self.iw = n, l, p, inner_width
-        self._pending: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._pending: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._n_clipped: np.ndarray = np.zeros(0, dtype=int)
 
-    # -- memory layout: [inner aux | run lengths (l) | run starts (l) | corrections (l n) | centre] --
-    def _split(self, aux: Any, B: int) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    # -- memory layout: [inner aux | run lengths | run starts | accepted (l each) | corrections (l n) | centre] --
+    def _split(self, aux: Any, B: int) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         n, l, p, iw = self.n, self.l, self.p, self.iw
         if aux is None:
             aux = np.zeros((B, iw + memory_width(n, l, p)))
         inner = aux[:, :iw] if iw else None
         run = aux[:, iw:iw + l]
         start = aux[:, iw + l:iw + 2 * l]
-        delta = aux[:, iw + 2 * l:iw + 2 * l + l * n].reshape(B, l, n)
-        centre = aux[:, iw + 2 * l + l * n:]
-        return inner, run, start, delta, centre
+        acc = aux[:, iw + 2 * l:iw + 3 * l]
+        delta = aux[:, iw + 3 * l:iw + 3 * l + l * n].reshape(B, l, n)
+        centre = aux[:, iw + 3 * l + l * n:]
+        return inner, run, start, acc, delta, centre
 
-    def _join(self, inner: Any, run: np.ndarray, start: np.ndarray, delta: np.ndarray,
+    def _join(self, inner: Any, run: np.ndarray, start: np.ndarray, acc: np.ndarray, delta: np.ndarray,
               centre: np.ndarray) -> np.ndarray:
         B = run.shape[0]
-        parts = ([inner] if self.iw else []) + [run, start, delta.reshape(B, -1), centre]
+        parts = ([inner] if self.iw else []) + [run, start, acc, delta.reshape(B, -1), centre]
         return np.concatenate(parts, axis=1)
 
     def _gain(self, P_pred: np.ndarray, m: StepMatrices, B: int) -> np.ndarray:
@@ -420,13 +421,14 @@ class GatedPredictor:
             The known inputs ``u_{k-1}``.
         """
         B = x.shape[0]
-        inner_aux, run, start, delta, centre = self._split(aux, B)
+        inner_aux, run, start, acc, delta, centre = self._split(aux, B)
         x_pred, P_pred, m, y_upd, invalid = self.inner(x, P, inner_aux, i, y, u)
         gate, p, n, l = self.gate, self.p, self.n, self.l
         K, w = gate.K, gate.window
         n_clipped = np.zeros(B, dtype=int)
         run_new = np.zeros_like(run)
         start_new = np.zeros_like(start)
+        acc_new = np.zeros_like(acc)
         delta_new = np.zeros_like(delta)
         gated = np.all(np.isfinite(y_upd), axis=-1)  # a step with a missing row is not gated
         P_fin = np.all(np.isfinite(P_pred), axis=(-1, -2))  # (1 | B,)
@@ -446,7 +448,7 @@ class GatedPredictor:
             except np.linalg.LinAlgError:  # a trial's covariance is no longer positive definite
                 invalid = dict(invalid)
                 invalid.update(self._bad_trials(P_pred, m, B))
-                self._pending = (run_new, start_new, delta_new, centre)
+                self._pending = (run_new, start_new, acc_new, delta_new, centre)
                 self._n_clipped = n_clipped
                 return x_pred, P_pred, m, y_upd, invalid
             # centre b and scale s of the gate (item 2): the input coordinates test the change of the
@@ -471,7 +473,10 @@ class GatedPredictor:
             start_new = np.where(sgn == 0, 0.0, np.where(cont, start, g))
             released = (np.abs(run_new) >= w) if w is not None else np.zeros_like(sgn, dtype=bool)
             released &= sgn != 0
-            if gate.confirm and p and np.any(released[:, :p] & cont[:, :p]):
+            # a run already accepted stays accepted; a held input run reaching the window is checked
+            check = released & cont & (acc < 0.5)
+            check[:, p:] = False
+            if gate.confirm and check.any():
                 # the change hypothesis: in the branch that accepted component j's run (x^- + A delta_j)
                 # the input coordinate j must still stand off the old centre with the run's sign
                 A_b = np.broadcast_to(m.A, (B,) + m.A.shape[1:])
@@ -481,9 +486,8 @@ class GatedPredictor:
                 g_branch = (c - shift - b) / scale
                 ok = (sgn * g_branch > K) & (np.abs(g_branch - start) <= gate.consistency * np.sqrt(2.0))
                 ok |= np.abs(run_new) >= gate.hold  # a deviation that lasts this long is taken for a change
-                inp = np.zeros_like(ok)
-                inp[:, :p] = True
-                released = released & ~(inp & cont & ~ok)
+                released = released & ~(check & ~ok)
+            acc_new = np.where(released, 1.0, 0.0)
             if gate.refilter and np.any(released & cont):
                 keep = (released & cont)[..., None]
                 corr = np.sum(np.where(keep, delta, 0.0), axis=1)  # (B, n): x_raw - x of the released runs
@@ -508,11 +512,12 @@ class GatedPredictor:
                 delta_new = np.where(held[..., None], upd, 0.0)
             run_new = np.where(gated[:, None], run_new, 0.0)
             start_new = np.where(gated[:, None], start_new, 0.0)
+            acc_new = np.where(gated[:, None], acc_new, 0.0)
             delta_new = np.where(gated[:, None, None], delta_new, 0.0)
             if T_F is not None:  # the centre advances with this step's accepted input coordinates (item 2)
                 centre = centre_update(centre, p, T_F, (c - e)[:, :p], CENTRE_WEIGHT,
                                        np.any(released[:, :p], axis=-1), gated)
-        self._pending = (run_new, start_new, delta_new, centre)
+        self._pending = (run_new, start_new, acc_new, delta_new, centre)
         self._n_clipped = n_clipped
         return x_pred, P_pred, m, y_upd, invalid
 
@@ -573,7 +578,7 @@ class PersistenceISE(_PersistenceGate, Estimator):
         Its ``K`` is the gate's Huber threshold (default ``eps = 0.05``, ``K = 1.3984``); a scalar.
     window : int or None
         A component is accepted unclipped once it has exceeded ``K`` with one sign for this many
-        consecutive steps (default 3); ``1`` never clips, ``None`` never releases.
+        consecutive steps (default 4); ``1`` never clips, ``None`` never releases.
     state_set, noise_set : MomentSet
         ``theta2^x``, ``theta2^v`` of the covariance recursion (DRISE's consistent form) and of the
         gate's ``S_g``; default 1 (ISE's covariance).
@@ -588,7 +593,7 @@ class PersistenceISE(_PersistenceGate, Estimator):
     consistency : float
         Bound of the confirmation in standard deviations (default 3).
     hold : int or None
-        A run this long is released without confirmation (default ``None``: ``2 * window``).
+        A run this long is released without confirmation (default ``None``: ``window + 2``).
     rank_rtol : float
         Relative tolerance of the kernel's rank decisions.
     """
@@ -601,7 +606,7 @@ class PersistenceISE(_PersistenceGate, Estimator):
         x0: np.ndarray,
         P0: np.ndarray,
         contamination: Contamination = Contamination(eps=0.05),
-        window: int | None = 3,
+        window: int | None = 4,
         *,
         state_set: MomentSet = MomentSet(),
         noise_set: MomentSet = MomentSet(),
@@ -675,7 +680,7 @@ class ExtendedPersistenceISE(_PersistenceGate, ExtendedEstimator):
         x0: np.ndarray,
         P0: np.ndarray,
         contamination: Contamination = Contamination(eps=0.05),
-        window: int | None = 3,
+        window: int | None = 4,
         *,
         state_set: MomentSet = MomentSet(),
         noise_set: MomentSet = MomentSet(),

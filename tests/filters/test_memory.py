@@ -304,7 +304,7 @@ def test_the_centre_is_a_discounted_weighted_least_squares_estimate():
 
 
 def test_an_outlier_burst_along_the_input_is_not_taken_for_an_input_change():
-    """Three equal outliers of 10 sigma on v_x (rows 150-152), no input: the plain run-length rule releases
+    """Three equal outliers of 10 sigma on v_x (rows 150-152), no input, window 3: the plain run-length rule releases
     them as an input change (max state error 1.8-2.5 in rows 148-170); the confirmation (the branch that
     accepted the run sees the input back at its old level) keeps them clipped (0.9-1.6; mean 0.59x)."""
     sc = LinearScenario(d_amplitude=(0.0, 0.0), outlier_prob=0.0, steps=300)
@@ -314,7 +314,7 @@ def test_an_outlier_burst_along_the_input_is_not_taken_for_an_input_change():
     system = linear_target(sc)
     err = {}
     for conf in (False, True):
-        x = PersistenceISE(system, X0, P0, confirm=conf).run(Y).x
+        x = PersistenceISE(system, X0, P0, window=3, confirm=conf).run(Y).x
         err[conf] = np.abs(x[:, 148:170] - X[:, 148:170]).max(axis=(1, 2))
     assert np.all(err[True] < err[False]) and err[True].mean() < 0.7 * err[False].mean()
 
