@@ -320,16 +320,16 @@ def test_an_outlier_burst_along_the_input_is_not_taken_for_an_input_change():
 
 
 def test_dense_large_outliers_with_a_small_input_are_no_longer_let_through():
-    """The losing regime of the first version: input (0.05, 1), 10 % outliers of 30 sigma, 40 runs. The plain
-    run-length rule (confirm=False) is 3.0x DRISE (clip d) in RMSE(x) (measured 1.22 vs 0.41); with the
-    confirmation at most 1.35x (measured 1.19x at window 3, 100 runs)."""
+    """The losing regime of the first version: input (0.05, 1), 10 % outliers of 30 sigma, 40 runs. Its plain
+    run-length rule (window=3, confirm=False) is 3.0x DRISE (clip d) in RMSE(x) (measured 1.22 vs 0.41); the
+    default (window 4, confirmation) at most 1.35x (measured on 100 runs: 1.14x; window 3: 1.78x)."""
     from drise_opt.experiments.estimators import linear_estimators
 
     sc = LinearScenario(d_amplitude=(0.05, 1.0), outlier_prob=0.1, outlier_size=30.0)
     system, X, Y, D = _demo(40, 0, d_amplitude=(0.05, 1.0), outlier_prob=0.1, outlier_size=30.0)
     clip = linear_estimators(sc, ("DRISE (clip d)",))["DRISE (clip d)"](system, X0, P0).run(Y, keep=("x", "d"))
     ref = rmse(clip.x - X).mean()
-    plain = rmse(PersistenceISE(system, X0, P0, confirm=False).run(Y, keep=("x", "d")).x - X).mean()
+    plain = rmse(PersistenceISE(system, X0, P0, window=3, confirm=False).run(Y, keep=("x", "d")).x - X).mean()
     new = rmse(PersistenceISE(system, X0, P0).run(Y, keep=("x", "d")).x - X).mean()
     assert plain > 2.0 * ref
     assert new < 1.35 * ref
