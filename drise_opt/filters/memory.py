@@ -500,7 +500,7 @@ class GatedPredictor:
             if clip.any():
                 y_upd = y_upd - mv(T_inv, e)
             held = (sgn != 0) & ~released
-            if held.any():  # pending corrections of the runs still held (item 4)
+            if held.any():  # pending corrections of the runs still held (item 5)
                 Kb = self._gain(P_pred, m, B)
                 A_b = np.broadcast_to(m.A, (B,) + m.A.shape[1:])
                 Ad = np.einsum("bij,blj->bli", A_b, np.where(cont[..., None], delta, 0.0))
@@ -522,7 +522,7 @@ class GatedPredictor:
         return x_pred, P_pred, m, y_upd, invalid
 
     def finish(self, aux: Any, out: StepOutput) -> tuple[Any, StepOutput]:
-        """Advance the memory: the run lengths and corrections of this step, and the accepted ``d_hat``.
+        """Advance the memory (run lengths, starts, accepted flags, corrections and centre of this step).
 
         Parameters
         ----------
@@ -538,7 +538,6 @@ class GatedPredictor:
         if self._pending is None:
             raise RuntimeError("GatedPredictor.finish called before the step's prediction")
         return self._join(inner_aux, *self._pending), out._replace(n_clipped=n_clip)
-
 
 
 class _PersistenceGate:
