@@ -146,6 +146,14 @@ def test_bad_parameters_are_typed_errors():
         PersistenceISE(system, np.zeros(2), np.eye(2), refilter=1)
     with pytest.raises(ParameterRangeError, match=r"contamination\.K must be a scalar"):
         PersistenceISE(system, np.zeros(2), np.eye(2), contamination=Contamination(eps=[0.05, 0.1]))
+    with pytest.raises(ArgumentTypeError, match="confirm"):
+        PersistenceISE(system, np.zeros(2), np.eye(2), confirm="yes")
+    for v in (0.0, -1.0, True, "3"):
+        with pytest.raises(ParameterRangeError, match="consistency"):
+            PersistenceISE(system, np.zeros(2), np.eye(2), consistency=v)
+    for v in (0, 2.5, True):
+        with pytest.raises(ParameterRangeError, match="hold"):
+            PersistenceISE(system, np.zeros(2), np.eye(2), hold=v)
     with pytest.raises(ParameterRangeError, match="rank_rtol"):
         PersistenceISE(system, np.zeros(2), np.eye(2), rank_rtol=2.0)
     with pytest.raises(DimensionError, match="Y"):
@@ -223,6 +231,108 @@ def test_beats_ise_and_drise_clearly_with_isolated_outliers():
         assert pg[0].mean() < 0.7 * t[ref][0].mean()
         assert pg[1].mean() < 0.5 * t[ref][1].mean()
         assert np.mean(pg[0] < t[ref][0]) >= 0.9
+
+
+def _fading_input_data(seed: int, N: int = 300, fade: tuple[int, int] = (100, 200), s_low: float = 1e-3):
+    """The demo with its first input column scaled by ``s_low`` on ``fade``: the input direction is almost
+    unobservable there (as ``d_beta`` is for a car at rest, whose column of G is proportional to v)."""
+    H = linear_target().horizon(0, 1)
+    A, G0, Q, R = H.A[0], H.G[0], H.Q[0], H.R[0]
+    s = np.ones(N + 1)
+    s[fade[0]:fade[1]] = s_low
+    Gs = np.stack([G0 * np.array([sk, 1.0]) for sk in s])
+    system = LTVSystem(A=A, C=np.eye(4), Q=Q, R=R, G=Gs)
+    rng = np.random.default_rng(seed)
+    d = np.array([2.0, 4.0])
+    x, X, Y = X0.copy(), [], []
+    for k in range(N):
+        x = A @ x + Gs[k] @ d + rng.multivariate_normal(np.zeros(4), Q)
+        X.append(x)
+        Y.append(x + rng.multivariate_normal(np.zeros(4), R))
+    return system, np.array(X), np.array(Y)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_a_weakly_observable_input_direction_does_not_corrupt_the_centre(seed):
+    """The vehicle derailment, reduced: while an input direction is almost unobservable its one-step estimates
+    are huge; the centre must weight them by their information (T_F^T T_F), or, once the direction is
+    observable again, T_F d_c is a gate offset of thousands of sigma and clipping towards it throws the state
+    away (the former centre, a plain average of d_hat: maximum state error 14 and 26 on seeds 0 and 1, ISE 0.8)."""
+    system, X, Y = _fading_input_data(seed)
+    ise = ISE(system, X0, P0).run(Y)
+    pg = PersistenceISE(system, X0, P0).run(Y)
+    assert np.abs(pg.x - X).max() < 1.5 * np.abs(ise.x - X).max()
+    assert rmse(pg.x - X) < 1.05 * rmse(ise.x - X)
+
+
+def test_the_vehicle_runs_that_derailed_stay_on_the_road():
+    """Vehicle, input (0.2 rad, 4 m/s^2), 5 % outliers of 10 sigma, seed 0: runs 4 and 9 left the road with the
+    former centre (RMSE(x) 31 and 135, ISE 0.98 and 1.04). The car stops there (d_a = -4 m/s^2 beats the
+    controller's 3 m/s^2), and at rest d_beta is unobservable (mechanism: the test above)."""
+    from drise_opt.experiments import VehicleExperiment, run
+
+    cfg = VehicleExperiment(methods=("ISE", "PG-ISE"), d_amplitude=(0.2, 4.0), outlier_prob=0.05)
+    out = run(cfg, runs=[4, 9], seed=0)
+    t = out.runs.pivot(index="run", columns="method", values="rmse_x")
+    assert not out.runs.failed.any()
+    assert np.all(t["PG-ISE"] < t["ISE"])  # measured 0.58 and 0.60 vs 0.98 and 1.04
+
+
+def test_the_centre_is_a_discounted_weighted_least_squares_estimate():
+    """centre_update / centre_estimate against a direct weighted least squares (lstsq on stacked rows) for
+    d_c, and against a Monte Carlo of that estimator for its covariance V; a restart drops the past."""
+    from drise_opt.filters.memory import CENTRE_WEIGHT, centre_estimate, centre_update, centre_width
+
+    rng = np.random.default_rng(5)
+    p, steps, lam, restart = 2, 12, CENTRE_WEIGHT, 4
+    TFs = [np.triu(rng.standard_normal((p, p))) + 2.0 * np.eye(p) for _ in range(steps)]
+    TFs[7] = TFs[7] * np.array([[1e-9], [1.0]])  # a step that carries no information on the first direction
+    d_true = np.array([0.7, -1.3])
+    M = 4000
+    C = np.stack([np.stack([T @ d_true for T in TFs])] * M) + rng.standard_normal((M, steps, p))
+    centre = np.zeros((M, centre_width(p)))
+    for t in range(steps):
+        centre = centre_update(centre, p, TFs[t][None], C[:, t], lam, np.full(M, t == restart), np.ones(M, bool))
+    d_c, V = centre_estimate(centre, p)
+    w = np.array([0.0 if t < restart else (1.0 if t == restart else lam) * (1 - lam) ** (steps - 1 - t)
+                  for t in range(steps)])
+    rows = np.concatenate([np.sqrt(w[t]) * TFs[t] for t in range(steps)])
+    for j in range(3):
+        rhs = np.concatenate([np.sqrt(w[t]) * C[j, t] for t in range(steps)])
+        np.testing.assert_allclose(d_c[j], np.linalg.lstsq(rows, rhs, rcond=None)[0], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(V[0], np.cov(d_c.T), rtol=0.1, atol=0.01)  # V is the estimator's covariance
+
+
+def test_an_outlier_burst_along_the_input_is_not_taken_for_an_input_change():
+    """Three equal outliers of 10 sigma on v_x (rows 150-152), no input, window 3: the plain run-length rule releases
+    them as an input change (max state error 1.8-2.5 in rows 148-170); the confirmation (the branch that
+    accepted the run sees the input back at its old level) keeps them clipped (0.9-1.6; mean 0.59x)."""
+    sc = LinearScenario(d_amplitude=(0.0, 0.0), outlier_prob=0.0, steps=300)
+    _, X, Y, _ = _demo(5, 1, d_amplitude=(0.0, 0.0), outlier_prob=0.0, steps=300)
+    Y = Y.copy()
+    Y[:, 150:153, 2] += 10.0 * np.sqrt(sc.r_vel)
+    system = linear_target(sc)
+    err = {}
+    for conf in (False, True):
+        x = PersistenceISE(system, X0, P0, window=3, confirm=conf).run(Y).x
+        err[conf] = np.abs(x[:, 148:170] - X[:, 148:170]).max(axis=(1, 2))
+    assert np.all(err[True] < err[False]) and err[True].mean() < 0.7 * err[False].mean()
+
+
+def test_dense_large_outliers_with_a_small_input_are_no_longer_let_through():
+    """The losing regime of the first version: input (0.05, 1), 10 % outliers of 30 sigma, 40 runs. Its plain
+    run-length rule (window=3, confirm=False) is 3.0x DRISE (clip d) in RMSE(x) (measured 1.22 vs 0.41); the
+    default (window 4, confirmation) at most 1.35x (measured on 100 runs: 1.14x; window 3: 1.78x)."""
+    from drise_opt.experiments.estimators import linear_estimators
+
+    sc = LinearScenario(d_amplitude=(0.05, 1.0), outlier_prob=0.1, outlier_size=30.0)
+    system, X, Y, D = _demo(40, 0, d_amplitude=(0.05, 1.0), outlier_prob=0.1, outlier_size=30.0)
+    clip = linear_estimators(sc, ("DRISE (clip d)",))["DRISE (clip d)"](system, X0, P0).run(Y, keep=("x", "d"))
+    ref = rmse(clip.x - X).mean()
+    plain = rmse(PersistenceISE(system, X0, P0, window=3, confirm=False).run(Y, keep=("x", "d")).x - X).mean()
+    new = rmse(PersistenceISE(system, X0, P0).run(Y, keep=("x", "d")).x - X).mean()
+    assert plain > 2.0 * ref
+    assert new < 1.35 * ref
 
 
 def test_extended_equals_linear_on_a_linear_model():
