@@ -58,13 +58,18 @@ def systems(draw, with_input: bool = True, max_n: int = 5):
         p = draw(st.integers(1, max(1, p_max)))
     m = draw(st.integers(0, 2))
     seed = draw(st.integers(0, 2**32 - 1))
+    return system_of_seed(n, l, p, m, seed), seed
+
+
+def system_of_seed(n: int, l: int, p: int, m: int, seed: int) -> LTVSystem:
+    """The random system that :func:`systems` draws for these dimensions and seed (to pin an example)."""
     rng = np.random.default_rng(seed)
     mats = random_system(rng, n, l, p, m)
     if p:
         sv = np.linalg.svd(mats["C"] @ mats["G"], compute_uv=False)
         if sv[-1] < 1e-3 * sv[0]:  # keep the rank condition well conditioned
             mats["G"] = mats["G"] + np.linalg.pinv(mats["C"])[:, :p]
-    return LTVSystem(**mats), seed
+    return LTVSystem(**mats)
 
 
 def simulate(system: LTVSystem, N: int, rng: np.random.Generator, d_fn=None, x0=None):

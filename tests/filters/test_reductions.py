@@ -4,11 +4,11 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from drise_opt import DRE, DRISE, ISE, Contamination, KalmanFilter, LTVSystem, MomentSet
-from tests.helpers import random_spd, simulate, systems
+from tests.helpers import random_spd, simulate, system_of_seed, systems
 
 N = 30
 
@@ -18,6 +18,7 @@ def _run_pair(est_a, est_b, Y, U):
 
 
 @given(systems(with_input=True), st.sampled_from(["symmetric", "range"]))
+@example((system_of_seed(3, 2, 1, 0, 4455849), 4455849), "symmetric")  # ill-conditioned P, see below
 def test_drise_nominal_equals_ise(sys_seed, whitening):
     system, seed = sys_seed
     rng = np.random.default_rng(seed + 1)
@@ -33,11 +34,16 @@ def test_drise_nominal_equals_ise(sys_seed, whitening):
     k = max(k, 1)
     a_x, b_x, a_P, b_P = a.x[:k], b.x[:k], a.P[:k], b.P[:k]
     a_d, b_d, a_Pd, b_Pd = a.d[:k], b.d[:k], a.Pd[:k], b.Pd[:k]
+    # Rounding grows with the conditioning of P: on an ISE that converges to an ill-conditioned
+    # P (seed 4455849: cond P = 1.5e4, spectral radius of (I - G M C) A = 23) the two orders of
+    # operations differ by up to ~1e4 eps cond(P) relative (P^d the most). 1e-10 holds up to
+    # cond P = 100; an algebraic slip would differ at O(1).
+    tol = max(1e-10, 1e-12 * max(np.linalg.cond(P) for P in a_P))
     scale = 1.0 + np.abs(a_x).max()
-    np.testing.assert_allclose(b_x, a_x, atol=1e-10 * scale, rtol=0)
-    np.testing.assert_allclose(b_P, a_P, atol=1e-10 * (1 + np.abs(a_P).max()), rtol=0)
-    np.testing.assert_allclose(b_d, a_d, atol=1e-10 * (1 + np.abs(a_d).max()), rtol=0)
-    np.testing.assert_allclose(b_Pd, a_Pd, atol=1e-10 * (1 + np.abs(a_Pd).max()), rtol=0)
+    np.testing.assert_allclose(b_x, a_x, atol=tol * scale, rtol=0)
+    np.testing.assert_allclose(b_P, a_P, atol=tol * (1 + np.abs(a_P).max()), rtol=0)
+    np.testing.assert_allclose(b_d, a_d, atol=tol * (1 + np.abs(a_d).max()), rtol=0)
+    np.testing.assert_allclose(b_Pd, a_Pd, atol=tol * (1 + np.abs(a_Pd).max()), rtol=0)
     # the innovation matrix has rank l - p (singular whenever p > 0)
     assert np.all(b.S_rank == system.l - system.p)
 
