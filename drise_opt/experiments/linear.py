@@ -28,7 +28,8 @@ from ..systems import LTVSystem
 from .estimators import check_methods, check_set_parameters, linear_estimators
 from .protocol import RUN_COLUMNS, ExperimentRun, rmse, run_ids, run_rng
 
-__all__ = ["LinearScenario", "LinearExperiment", "linear_target", "simulate_linear", "estimators", "X0", "P0"]
+__all__ = ["LinearScenario", "LinearExperiment", "linear_target", "simulate_linear", "simulate_linear_batch",
+           "estimators", "X0", "P0"]
 
 #: The estimators' initial estimate and covariance (the demo's).
 X0 = np.zeros(4)
@@ -125,6 +126,22 @@ def linear_target(sc: LinearScenario = LinearScenario()) -> LTVSystem:
     return LTVSystem(A=A, C=np.eye(4), Q=Q, R=R, G=G)
 
 
+def _noise(sc: LinearScenario, rng: np.random.Generator, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One run's process noise ``W`` and measurement noise with outliers ``V`` (N, 4), drawn in this order."""
+    N = sc.steps
+    W = rng.multivariate_normal(np.zeros(4), Q, size=N)
+    V = rng.multivariate_normal(np.zeros(4), R, size=N)
+    hit = rng.random((N, 4)) < sc.outlier_prob
+    sign = rng.choice([-1.0, 1.0], size=(N, 4))
+    return W, V + hit * sign * sc.outlier_size * np.sqrt(np.diag(R))
+
+
+def _matrices(sc: LinearScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    H = linear_target(sc).horizon(0, 1)
+    assert H.G is not None  # the linear target has an unknown input
+    return H.A[0], H.G[0], H.Q[0], H.R[0]
+
+
 def simulate_linear(sc: LinearScenario, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Simulate one run; returns ``X`` (N, 4) = x_1..x_N, ``Y`` (N, 4) = y_1..y_N, ``D`` (N, 2) = d_0..d_{N-1}.
 
@@ -135,16 +152,9 @@ def simulate_linear(sc: LinearScenario, rng: np.random.Generator) -> tuple[np.nd
     rng : numpy.random.Generator
         The run's generator (:func:`~drise_opt.experiments.protocol.run_rng`).
     """
-    system = linear_target(sc)
-    H = system.horizon(0, 1)
-    assert H.G is not None  # the linear target has an unknown input
-    A, G, Q, R = H.A[0], H.G[0], H.Q[0], H.R[0]
+    A, G, Q, R = _matrices(sc)
     N = sc.steps
-    W = rng.multivariate_normal(np.zeros(4), Q, size=N)
-    V = rng.multivariate_normal(np.zeros(4), R, size=N)
-    hit = rng.random((N, 4)) < sc.outlier_prob
-    sign = rng.choice([-1.0, 1.0], size=(N, 4))
-    V = V + hit * sign * sc.outlier_size * np.sqrt(np.diag(R))
+    W, V = _noise(sc, rng, Q, R)
     X = np.empty((N, 4))
     D = np.array([sc.d(k) for k in range(N)])
     x = np.zeros(4)
@@ -152,6 +162,38 @@ def simulate_linear(sc: LinearScenario, rng: np.random.Generator) -> tuple[np.nd
         x = A @ x + G @ D[k] + W[k]
         X[k] = x
     return X, X + V, D
+
+
+def simulate_linear_batch(sc: LinearScenario,
+                          rngs: Iterable[np.random.Generator]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`simulate_linear` for many runs at once: ``X``, ``Y`` (B, N, 4) and ``D`` (B, N, 2).
+
+    Each run draws from its own generator exactly as :func:`simulate_linear` does, and the state
+    recursion ``x_{k+1} = A x_k + G d_k + w_k`` runs over the whole batch per step, ``A x_k`` as a
+    stacked matrix-vector product (the product one run computes; ``X @ A.T`` would round
+    differently), so that a batch equals its runs simulated one at a time to the last bit (tested).
+
+    Parameters
+    ----------
+    sc : LinearScenario
+        The scenario.
+    rngs : iterable of numpy.random.Generator
+        One generator per run (:func:`~drise_opt.experiments.protocol.run_rng`).
+    """
+    A, G, Q, R = _matrices(sc)
+    N = sc.steps
+    draws = [_noise(sc, rng, Q, R) for rng in rngs]
+    if not draws:
+        raise ParameterRangeError("rngs must hold at least one generator (one per run)")
+    W = np.stack([w for w, _ in draws])
+    V = np.stack([v for _, v in draws])
+    D = np.array([sc.d(k) for k in range(N)])
+    X = np.empty((len(draws), N, 4))
+    x = np.zeros((len(draws), 4))
+    for k in range(N):
+        x = np.matmul(A, x[:, :, None])[:, :, 0] + G @ D[k] + W[:, k]  # per-run A @ x, as one run computes it
+        X[:, k] = x
+    return X, X + V, np.broadcast_to(D, (len(draws), *D.shape)).copy()
 
 
 def estimators(sc: LinearScenario) -> dict[str, Callable]:
@@ -201,8 +243,7 @@ class LinearExperiment:
         seed : int
             Master seed.
         """
-        sims = [simulate_linear(config, run_rng(seed, r)) for r in runs]
-        return tuple(np.stack(a) for a in zip(*sims, strict=True))  # type: ignore[return-value]
+        return simulate_linear_batch(config, (run_rng(seed, r) for r in runs))
 
     def run(self, config: LinearScenario, runs: Iterable[int], seed: int) -> Any:
         """One row per run x method: ``rmse_x``, ``rmse_d`` (NaN without input estimate), failure.
