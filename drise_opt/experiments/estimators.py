@@ -10,6 +10,7 @@ Wasserstein ``radius`` and the KL ``tolerance``). The names:
 ``DRE``             Wang & Ye's DRE: ``MomentSet(theta2x)``, ``MomentSet(theta2v)``, ``Contamination(eps)``
 ``DRISE``           Algorithm 1 with the same sets, ``form``
 ``DRISE (clip d)``  DRISE with the Step-2 innovation clipped too (``clip_input``, an extension)
+``DRISE (cons.)``   DRISE in the consistent form whatever ``form`` says (both forms side by side)
 ``WKF``             Wasserstein Kalman filter, ball of ``radius`` (Frank-Wolfe)
 ``KLKF``            KL-robust Kalman filter, ``tolerance`` (Levy-Nikoukhah)
 ``W-DRISE``         ``DRISE(state_set=WassersteinSet(radius))``: Steps 1-3, then the Wasserstein update
@@ -62,9 +63,10 @@ __all__ = ["ESTIMATORS", "INPUT_ESTIMATORS", "EstimatorSettings", "ExtendedSetFi
            "linear_estimators", "extended_estimators"]
 
 #: Every estimator name (module docstring), in table order.
-ESTIMATORS = ("DRISE", "ISE", "DRE", "KF", "DRISE (clip d)", "WKF", "KLKF", "W-DRISE", "KL-DRISE", "SDP", "PG-ISE")
+ESTIMATORS = ("DRISE", "ISE", "DRE", "KF", "DRISE (clip d)", "WKF", "KLKF", "W-DRISE", "KL-DRISE", "SDP", "PG-ISE",
+              "DRISE (cons.)")
 #: The names that estimate the unknown input.
-INPUT_ESTIMATORS = ("DRISE", "ISE", "DRISE (clip d)", "W-DRISE", "KL-DRISE", "SDP", "PG-ISE")
+INPUT_ESTIMATORS = ("DRISE", "ISE", "DRISE (clip d)", "W-DRISE", "KL-DRISE", "SDP", "PG-ISE", "DRISE (cons.)")
 _BASELINE = "measurement only"
 
 
@@ -136,6 +138,7 @@ def linear_estimators(s: EstimatorSettings, methods: Sequence[str]) -> dict[str,
     facs: dict[str, Callable[..., Any]] = {
         "DRISE": lambda sy, x0, P0: DRISE(sy, x0, P0, sx, sv, c, form=s.form),
         "DRISE (clip d)": lambda sy, x0, P0: DRISE(sy, x0, P0, sx, sv, c, form=s.form, clip_input=True),
+        "DRISE (cons.)": lambda sy, x0, P0: DRISE(sy, x0, P0, sx, sv, c, form="consistent"),
         "ISE": lambda sy, x0, P0: ISE(sy, x0, P0),
         "DRE": lambda sy, x0, P0: DRE(sy, x0, P0, sx, sv, c),
         "KF": lambda sy, x0, P0: KalmanFilter(sy, x0, P0),
@@ -231,6 +234,7 @@ def extended_estimators(s: EstimatorSettings, methods: Sequence[str], model: Any
     facs: dict[str, Callable[[], Any]] = {
         "DRISE": lambda: ExtendedDRISE(model, Q, R, x0, P0, sx, sv, c, form=s.form, **kw),
         "DRISE (clip d)": lambda: ExtendedDRISE(model, Q, R, x0, P0, sx, sv, c, form=s.form, clip_input=True, **kw),
+        "DRISE (cons.)": lambda: ExtendedDRISE(model, Q, R, x0, P0, sx, sv, c, form="consistent", **kw),
         "ISE": lambda: ExtendedISE(model, Q, R, x0, P0, **kw),
         "DRE": lambda: ExtendedDRE(model, Q, R, x0, P0, sx, sv, c, **kw),
         "KF": lambda: ExtendedKalmanFilter(model, Q, R, x0, P0, **kw),
