@@ -1,6 +1,7 @@
-"""Pictures of a sweep: a heat map over two swept axes (one panel per method) and a line plot with
-95 % confidence bands over one axis. Both take a summary (:meth:`SweepResult.summary`) and return a
-matplotlib Figure."""
+"""Pictures of a sweep: a heat map over two swept axes (one panel per method), a line plot with
+95 % confidence bands over one axis (both take a summary, :meth:`SweepResult.summary`), and a
+regime map (which method wins where and by how much, from
+:func:`~drise_opt.experiments.regime.regime_cells`). Each returns a matplotlib Figure."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["heatmap", "lineplot"]
+__all__ = ["heatmap", "lineplot", "regime_map"]
 
 
 def heatmap(summary: Any, x: str, y: str, value: str = "rmse_x_mean", methods: Sequence[str] | None = None,
@@ -94,4 +95,92 @@ def lineplot(summary: Any, x: str, metric: str = "rmse_x", methods: Sequence[str
     ax.set_xlabel(x)
     ax.set_ylabel(f"{metric} (mean, 95 % CI)")
     ax.legend(fontsize="small")
+    return fig
+
+
+def _cell_label(prob: float, size: float) -> str:
+    return "none" if prob == 0 else f"{100 * prob:g} % x {size:g}\N{GREEK SMALL LETTER SIGMA}"
+
+
+def regime_map(cells: Any, title: str = "", methods: Sequence[str] | None = None, ncols: int = 3,
+               saturate: float = 3.0) -> Any:
+    """A regime map (:func:`~drise_opt.experiments.regime.regime_cells` of one metric): a first panel
+    with each cell's best method and the runner-up's ratio to it, then one panel per method with its
+    ratio to the cell's best and the ratio's 95 % half-width, and its failed (``f``) and exploded
+    (``e``) runs. Rows are the input amplitudes, columns the outlier settings.
+
+    Parameters
+    ----------
+    cells : pandas.DataFrame
+        Rows of :func:`~drise_opt.experiments.regime.regime_cells` with the columns ``d_amplitude``,
+        ``outlier_prob`` and ``outlier_size``.
+    title : str
+        The figure's title.
+    methods : sequence of str, optional
+        The method panels (default: every method of ``cells``, in order of appearance).
+    ncols : int
+        Panels per row.
+    saturate : float
+        Ratios from this value on share the darkest colour.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    from .regime import winners
+
+    methods = list(dict.fromkeys(cells["method"])) if methods is None else list(methods)
+    amps = sorted({tuple(a) for a in cells["d_amplitude"]})
+    outl = sorted({(float(p), float(s) if p > 0 else 0.0) for p, s in zip(cells["outlier_prob"], cells["outlier_size"],
+                                                                            strict=True)})
+
+    def index(row: Any) -> tuple[int, int]:
+        p = float(row["outlier_prob"])
+        return amps.index(tuple(row["d_amplitude"])), outl.index((p, float(row["outlier_size"]) if p > 0 else 0.0))
+
+    nrows = -(-(len(methods) + 1) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(6.0 * ncols, (0.55 * len(amps) + 1.0) * nrows + 0.8), squeeze=False,
+                             layout="constrained")
+    flat = axes.ravel()
+    win = winners(cells)
+    palette = plt.get_cmap("tab20")
+    colour = {m: palette(i % 20) for i, m in enumerate(methods)}
+    ax = flat[0]
+    ax.imshow(np.ones((len(amps), len(outl), 3)), aspect="auto")
+    for _, w in win.iterrows():
+        i, j = index(w)
+        if w["best"]:
+            ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, color=colour.get(w["best"], "0.8"), alpha=0.55))
+            nxt = f"\nnext x{w['runner_up_ratio']:.2f}" if np.isfinite(w["runner_up_ratio"]) else ""
+            ax.text(j, i, f"{w['best']}{nxt}", ha="center", va="center", fontsize=5)
+    ax.set_title("best method (lowest mean) and the runner-up's ratio to it", fontsize=8)
+    norm = LogNorm(vmin=1.0, vmax=saturate)
+    for ax, m in zip(flat[1:], methods, strict=False):
+        G = np.full((len(amps), len(outl)), np.nan)
+        sub = cells[cells["method"] == m]
+        for _, r in sub.iterrows():
+            i, j = index(r)
+            G[i, j] = min(max(float(r["ratio"]), 1.0), saturate) if np.isfinite(r["ratio"]) else np.nan
+            if r["is_best"]:
+                txt = "best"
+            elif np.isfinite(r["ratio"]):
+                txt = f"{r['ratio']:.2f}" if r["ratio"] < 100 else f"{r['ratio']:.0f}"
+                if np.isfinite(r["ratio_ci95"]):
+                    txt += f"\n±{r['ratio_ci95']:.2f}" if r["ratio_ci95"] < 10 else "\n±>10"
+            else:
+                txt = "-"
+            bad = ", ".join(f"{k}{int(r[c])}" for k, c in (("f", "runs_failed"), ("e", "runs_exploded")) if r[c])
+            ax.text(j, i, txt + (f"\n{bad}" if bad else ""), ha="center", va="center", fontsize=5.5,
+                    color="firebrick" if bad else "black")
+        im = ax.imshow(G, aspect="auto", cmap="Blues", norm=norm)
+        ax.set_title(f"{m}: ratio to the cell's best, 95 % CI", fontsize=8)
+    for ax in flat[: len(methods) + 1]:
+        ax.set_yticks(range(len(amps)), [f"{a[0]:g}, {a[1]:g}" for a in amps], fontsize=6)
+        ax.set_xticks(range(len(outl)), [_cell_label(p, s) for p, s in outl], rotation=45, ha="right", fontsize=6)
+    for ax in flat[len(methods) + 1:]:
+        ax.axis("off")
+    if len(methods):
+        fig.colorbar(im, ax=flat.tolist(), shrink=0.5, aspect=40,
+                     label=f"ratio to the cell's best (saturates at {saturate:g})")
+    fig.suptitle(title + ("\n" if title else "") + "rows: input amplitude; columns: outliers (probability per step "
+                 "and component x size); f: failed runs, e: exploded runs", fontsize=9)
     return fig
