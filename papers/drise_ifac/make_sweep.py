@@ -17,70 +17,32 @@ same amplitude and outlier rate.
 
 from __future__ import annotations
 
-import argparse
-import math
 import os
-import platform
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
-#: The heading of sweep.md's hand-written part, which a regeneration keeps.
-DISCUSSION = "## Discussion"
-
-
-def _fmt(mean: float, half: float, digits: int = 3) -> str:
-    if not math.isfinite(mean):
-        return "-"
-    if abs(mean) >= 100:
-        digits = 1
-    return f"{mean:.{digits}f}" if not math.isfinite(half) else f"{mean:.{digits}f} ± {half:.{digits}f}"
-
-
-def _cell(s, fails: bool = True) -> str:
-    txt = _fmt(s["rmse_x_mean"], s["rmse_x_ci95"])
-    if fails and s["runs_failed"]:
-        txt += f" ({int(s['runs_failed'])} failed)" if s["runs_ok"] else f" (all {int(s['runs_failed'])} failed)"
-    return txt
-
-
-def _paired(runs, a: dict, b: dict) -> tuple[float, float, int]:
-    """Mean and 95 % CI of rmse_x(a) - rmse_x(b) over the runs where both succeeded."""
-    from drise_opt.experiments.protocol import mean_ci95
-
-    def sel(q):
-        m = np.ones(len(runs), dtype=bool)
-        for k, v in q.items():
-            col = runs[k]
-            m &= np.array([x == v for x in col]) if isinstance(v, tuple) else (col == v).to_numpy()
-        return runs[m & ~runs["failed"].to_numpy(bool)].set_index("run")["rmse_x"]
-
-    x, y = sel(a), sel(b)
-    common = x.index.intersection(y.index)
-    return mean_ci95((x[common] - y[common]).to_numpy())
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--store", default=None, help="a store directory (resumable; a re-run only reformats)")
-    ap.add_argument("--config", default=str(HERE / "sweep.toml"))
-    ap.add_argument("--timing", default=None,
-                    help="the sentence on the computing run's time, when this invocation only reads a store")
-    args = ap.parse_args(argv)
+    from drise_opt.experiments.report import script_parser
+
+    args = script_parser(__doc__.splitlines()[0], HERE / "sweep.toml").parse_args(argv)
     os.environ.setdefault("MPLBACKEND", "Agg")
     import matplotlib.pyplot as plt
-    from drise_opt.experiments import sweep
     from drise_opt.experiments.config import load_sweep_config
     from drise_opt.experiments.plots import heatmap
+    from drise_opt.experiments.report import fmt_ci as _fmt
+    from drise_opt.experiments.report import paired_difference, timed_sweep, write_page
+
+    def _cell(s, fails: bool = True) -> str:
+        txt = _fmt(s["rmse_x_mean"], s["rmse_x_ci95"])
+        if fails and s["runs_failed"]:
+            txt += f" ({int(s['runs_failed'])} failed)" if s["runs_ok"] else f" (all {int(s['runs_failed'])} failed)"
+        return txt
 
     cfg = load_sweep_config(args.config)
-    load0, t0, c0 = os.getloadavg(), time.perf_counter(), time.process_time()
-    res = sweep(cfg.experiment, cfg.grid, runs=cfg.runs, seed=cfg.seed, base=cfg.base, n_jobs=cfg.n_jobs,
-                store=args.store, progress=True)
-    wall, cpu, load1 = time.perf_counter() - t0, time.process_time() - c0, os.getloadavg()
+    res, timing = timed_sweep(cfg, store=args.store)
     out = HERE / "sweep_out"
     out.mkdir(exist_ok=True)
     runs = res.runs
@@ -134,8 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.timing:  # the computing run's time (a re-run that only reads the store takes seconds)
         L += [args.timing, ""]
     else:
-        L += [f"This invocation: {wall:.0f} s wall, {cpu:.0f} s CPU in one process (Python {platform.python_version()}, "
-              f"load average {load0[0]:.1f} before, {load1[0]:.1f} after).", ""]
+        L += [f"This invocation: {timing.sentence()}", ""]
     L += ["## A. Every method against the unknown-input amplitude (thetas 1.02 / 1.02, eps 0.05)", "",
           "![RMSE(x) against the amplitude](figures/sweep_amplitude.png)", ""]
     for p in (0.0, 0.05):
@@ -157,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
             base = dict(outlier_prob=p, d_amplitude=amp, methods=wide)
             cells = []
             for other in ("ISE", "DRE", "KF"):
-                m, h, k = _paired(runs, {**base, "method": "DRISE"}, {**base, "method": other})
+                m, h, k = paired_difference(runs, {**base, "method": "DRISE"}, {**base, "method": other})
                 cells.append(_fmt(m, h, 4) + ("" if k == n else f" ({k} runs)"))
             L.append(f"| {p:g} | {amp} | " + " | ".join(cells) + " |")
     L += ["", "## B. DRISE and DRE over theta2^x x theta2^v x eps (d amplitude (0.1, 2.0), 5 % outliers)", "",
@@ -181,12 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     best = B[B.method == "DRISE"].sort_values("rmse_x_mean").iloc[0]
     L += [f"Best DRISE point: theta2^x = {best.theta2x:g}, theta2^v = {best.theta2v:g}, eps = {best.eps:g}: "
           f"{_cell(best)}.", ""]
-    old = (HERE / "sweep.md").read_text() if (HERE / "sweep.md").exists() else ""
-    if DISCUSSION in old:  # the hand-written discussion is kept (check it against the new numbers)
-        L += [old[old.index(DISCUSSION):].rstrip(), ""]
-    (HERE / "sweep.md").write_text("\n".join(L))
-    print((HERE / "sweep.md").read_text())
-    print(f"sweep: {wall:.0f} s wall, {cpu:.0f} s CPU", file=sys.stderr)
+    # the hand-written discussion is kept (check it against the new numbers)
+    print(write_page(HERE / "sweep.md", L))
+    print(f"sweep: {timing.wall:.0f} s wall, {timing.cpu:.0f} s CPU", file=sys.stderr)
     return 0
 
 
