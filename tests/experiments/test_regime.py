@@ -4,6 +4,7 @@ the map's batched cells equal their runs one at a time; its figure."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -18,6 +19,7 @@ from drise_opt.experiments.protocol import mean_ci95, run_rng
 from drise_opt.experiments.regime import ratio_ci95, regime_cells, winners
 
 KEYS = ("d_amplitude", "outlier_prob", "outlier_size")
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_ratio_ci95_reductions():
@@ -169,3 +171,19 @@ def test_drise_in_both_forms_by_name():
     ext = extended_estimators(sc, ["DRISE (cons.)"], kinematic_bicycle(dt=0.05), np.eye(4), np.eye(4), np.zeros(4),
                               np.eye(4))["DRISE (cons.)"]()
     assert isinstance(ext, ExtendedDRISE) and ext._params["form"] == "consistent"
+
+
+def test_a_vehicle_cell_in_one_batched_closed_loop_equals_its_runs_one_at_a_time():
+    """The vehicle map's methods (each its own closed loop, all runs in lockstep) on a short horizon
+    with outliers and the largest input: a run alone equals the same run in the batch to 1e-9
+    (as ``test_vehicle_run.py`` checks for the paper's methods)."""
+    from drise_opt.experiments import VehicleExperiment, VehicleMonteCarlo
+    from drise_opt.experiments.config import load_sweep_config
+
+    methods = load_sweep_config(ROOT / "papers" / "input_vs_outlier" / "map_vehicle.toml").base.methods
+    cfg = VehicleExperiment(steps=60, methods=methods, d_amplitude=(0.2, 4.0), outlier_prob=0.1, outlier_size=30.0)
+    ex = VehicleMonteCarlo()
+    batch = ex.run(cfg, range(3), 5).sort_values(["method", "run"], kind="stable").reset_index(drop=True)
+    alone = pd.concat([ex.run(cfg, [r], 5) for r in range(3)]).sort_values(["method", "run"], kind="stable")
+    assert set(batch.method) == set(methods)
+    pd.testing.assert_frame_equal(batch, alone.reset_index(drop=True), check_exact=False, rtol=1e-9, atol=1e-12)
