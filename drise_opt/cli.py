@@ -139,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--methods", nargs="+", metavar="NAME", default=None,
                      help="the rows, by name (default: DRISE ISE DRE KF 'measurement only'); any estimator of "
                      "drise_opt.experiments.estimators: DRISE, ISE, DRE, KF, 'DRISE (clip d)', WKF, KLKF, W-DRISE, "
-                     "KL-DRISE, SDP, PG-ISE")
+                     "KL-DRISE, SDP, PG-ISE, 'DRISE (cons.)'")
     rep.add_argument("--radius", type=_float_range(0.0, MAX_THETA, "a Wasserstein radius"), default=0.1,
                      help="Wasserstein radius of WKF and W-DRISE, >= 0 (default 0.1)")
     rep.add_argument("--tolerance", type=_float_range(0.0, MAX_THETA, "a KL tolerance"), default=0.01,
