@@ -1,168 +1,185 @@
-"""Regenerate papers/input_vs_outlier/map.md and map.png from map.toml (the preliminary regime map).
+"""Regenerate a regime map of papers/input_vs_outlier/ (which estimator wins where, by how much).
 
 Usage (from the repository root)::
 
-    OPENBLAS_NUM_THREADS=1 python papers/input_vs_outlier/make_map.py [--store DIR]
+    OPENBLAS_NUM_THREADS=1 python papers/input_vs_outlier/make_map.py --scenario linear [--runs 1000]
+    OPENBLAS_NUM_THREADS=1 python papers/input_vs_outlier/make_map.py --scenario vehicle --runs 30 --store DIR
 
-Runs ``map.toml`` through :func:`drise_opt.experiments.sweep` (the same as ``drise-opt sweep
-papers/input_vs_outlier/map.toml``), writes ``map_out/runs.csv`` and ``map_out/summary.csv``, the
-figure ``map.png`` (per cell: PG-ISE's RMSE(x) over the best other estimator's, and the winner) and
-``map.md``; the hand-written part of ``map.md`` from its ``## Discussion`` heading on is kept.
-Per cell, PG-ISE is compared with the best other estimator by the paired differences of the runs
-(run ``r`` has the same noise for every method of a cell).
+Runs ``map.toml`` (linear demo) or ``map_vehicle.toml`` (vehicle experiment) through
+:func:`drise_opt.experiments.sweep` (``--n-jobs`` processes across cells; ``drise-opt sweep`` on the
+same file runs the same sweep), then writes, for the scenario:
+
+* ``map_out/<scenario>/summary.csv`` (per cell x method: mean, std, 95 % CI, failed runs),
+  ``cells_x.csv`` and ``cells_d.csv`` (:func:`drise_opt.experiments.regime.regime_cells`: each
+  method's ratio to the cell's best with its paired 95 % CI, failed and exploded runs) and, with
+  ``--runs-csv``, the per-run table ``runs.csv.gz``;
+* the figures ``map.png`` / ``map_d.png`` (linear) or ``map_vehicle.png`` / ``map_vehicle_d.png``
+  (:func:`drise_opt.experiments.plots.regime_map`, RMSE(x) and RMSE(d));
+* the page ``map.md`` or ``map_vehicle.md``, whose hand-written part from ``## Discussion`` on is kept.
+
+With ``--store`` every finished chunk is kept and a re-run only reformats (``--timing`` then gives
+the sentence on the computing run's time).
 """
 
 from __future__ import annotations
 
-import argparse
-import math
 import os
-import platform
+import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-DISCUSSION = "## Discussion"
+ROOT = HERE.parent.parent
 NEW = "PG-ISE"
+SCENARIOS = {
+    "linear": dict(config="map.toml", page="map.md", figure="map", what=(
+        "the linear demo (`drise_opt.experiments.linear`: constant-velocity target, all four states measured, "
+        "square-wave unknown acceleration `sign(sin(0.05 k)) (a_x, a_y)` [m/s²], {steps} steps of {dt:g} s)")),
+    "vehicle": dict(config="map_vehicle.toml", page="map_vehicle.md", figure="map_vehicle", what=(
+        "the paper's vehicle experiment (`drise_opt.experiments.vehicle`: each estimator drives its own closed "
+        "loop on the {plant} plant, {steps} steps of {dt:g} s, square-wave unknown input "
+        "(slip [rad], acceleration [m/s²]))")),
+}
 
 
-def _paired(cell, a: str, b: str, metric: str, factor: float = 1.0) -> tuple[float, float, int]:
-    """Mean and 95 % CI half-width of metric(a) - factor * metric(b) over the runs where both succeeded."""
-    from drise_opt.experiments.protocol import mean_ci95
-
-    ok = cell[~cell["failed"].to_numpy(bool)]
-    x = ok[ok.method == a].set_index("run")[metric]
-    y = ok[ok.method == b].set_index("run")[metric]
-    common = x.index.intersection(y.index)
-    return mean_ci95((x[common] - factor * y[common]).to_numpy(float))
+def _git(*args: str) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 
-def analyse(runs, summary) -> list[dict]:
-    """Per cell: the best other estimator in RMSE(x) and RMSE(d) and PG-ISE against them."""
-    rows = []
-    keys = ["d_amplitude", "outlier_prob", "outlier_size"]
-    for key, s in summary.groupby(keys, sort=True):
-        amp, prob, size = key
-        cell = runs[(runs["d_amplitude"].map(tuple) == tuple(amp)) & (runs.outlier_prob == prob)
-                    & (runs.outlier_size == size)]
-        others = s[(s.method != NEW) & (s.method != "measurement only") & (s.runs_failed == 0)]
-        mine = s[s.method == NEW].iloc[0]
-        best_x = others.sort_values("rmse_x_mean").iloc[0]
-        od = others[np.isfinite(others.rmse_d_mean.to_numpy(float))]
-        best_d = od.sort_values("rmse_d_mean").iloc[0]
-        dx, hx, _ = _paired(cell, NEW, best_x.method, "rmse_x")
-        d5, h5, _ = _paired(cell, NEW, best_x.method, "rmse_x", 1.05)
-        dd5, hd5, _ = _paired(cell, NEW, best_d.method, "rmse_d", 1.05)
-        rows.append(dict(amp=tuple(amp), prob=prob, size=size, mine_x=mine.rmse_x_mean, mine_x_ci=mine.rmse_x_ci95,
-                         mine_d=mine.rmse_d_mean, mine_failed=int(mine.runs_failed),
-                         best_x=best_x.method, best_x_val=best_x.rmse_x_mean, best_d=best_d.method,
-                         best_d_val=best_d.rmse_d_mean, ratio_x=mine.rmse_x_mean / best_x.rmse_x_mean,
-                         ratio_d=mine.rmse_d_mean / best_d.rmse_d_mean, diff_x=dx, diff_x_ci=hx,
-                         within5_x=bool(d5 + h5 < 0), within5_d=bool(dd5 + hd5 < 0),
-                         failed_others=int(s[s.method != NEW].runs_failed.sum()),
-                         failed_names=", ".join(f"{m} {int(f)}" for m, f in zip(s.method, s.runs_failed) if f)))
-    return rows
+def pg_version() -> str:
+    """Which PG-ISE the map is of: the last commit of its module and whether the file differs from it."""
+    path = "drise_opt/filters/memory.py"
+    commit = _git("log", "-1", "--format=%h %cs", "--", path)
+    dirty = _git("status", "--porcelain", "--", path)
+    return f"`{path}` as of commit {commit}" + (" **with uncommitted changes**" if dirty else "")
 
 
-def figure(rows: list[dict], path: Path) -> None:
-    import matplotlib.pyplot as plt
+def _outliers(prob: float, size: float) -> str:
+    return "none" if prob == 0 else f"{100 * prob:g} % x {size:g} σ"
 
-    amps = sorted({r["amp"] for r in rows})
-    cols = sorted({(r["prob"], r["size"]) for r in rows if r["prob"] > 0})
-    cols = [(0.0, None)] + cols
-    Z = np.full((len(amps), len(cols)), np.nan)
-    txt = [["" for _ in cols] for _ in amps]
-    for r in rows:
-        i = amps.index(r["amp"])
-        j = 0 if r["prob"] == 0 else cols.index((r["prob"], r["size"]))
-        Z[i, j] = r["ratio_x"]
-        txt[i][j] = f"{r['ratio_x']:.2f}\n{r['best_x'] if r['ratio_x'] >= 1 else 'PG-ISE'}"
-    fig, ax = plt.subplots(figsize=(13, 3.6))
-    im = ax.imshow(np.log2(Z), cmap="RdBu_r", vmin=-1.5, vmax=1.5, aspect="auto")
-    for i in range(len(amps)):
-        for j in range(len(cols)):
-            ax.text(j, i, txt[i][j], ha="center", va="center", fontsize=6.5)
-    ax.set_yticks(range(len(amps)), [f"{a[0]:g}, {a[1]:g}" for a in amps])
-    ax.set_xticks(range(len(cols)), ["none"] + [f"{p:g} x {s:g}σ" for p, s in cols[1:]], rotation=45, ha="right")
-    ax.set_ylabel("input amplitude [m/s²]")
-    ax.set_xlabel("outliers: probability per step and component x size")
-    ax.set_title("RMSE(x) of PG-ISE / best other estimator (blue: PG-ISE better), and the cell's winner",
-                 fontsize=9)
-    cb = fig.colorbar(im, ax=ax, ticks=np.log2([0.5, 0.71, 1, 1.41, 2]))
-    cb.ax.set_yticklabels(["0.5", "0.71", "1", "1.41", "2"])
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+
+def _ratio(r) -> str:
+    from drise_opt.experiments.report import fmt_ci
+
+    if r["is_best"]:
+        return f"**best** {r['mean']:.3f}"
+    return fmt_ci(r["ratio"], r["ratio_ci95"]) if np.isfinite(r["ratio"]) else "-"
+
+
+def _bad(g) -> str:
+    parts = []
+    for _, r in g.iterrows():
+        s = "/".join(x for x in ((f"{int(r.runs_failed)} failed" if r.runs_failed else ""),
+                                 (f"{int(r.runs_exploded)} exploded" if r.runs_exploded else "")) if x)
+        if s:
+            parts.append(f"{r.method} {s}")
+    return ", ".join(parts) or "-"
+
+
+def tables(cells, metric: str, methods: list[str]) -> list[str]:
+    """The page's tables of one metric: per cell the best and the runner-up, PG-ISE, failures; then
+    every method's ratio to the best."""
+    from drise_opt.experiments.regime import CELL_KEYS, cell_labels, winners
+    from drise_opt.experiments.report import fmt_ci
+
+    label = {"rmse_x": "RMSE(x)", "rmse_d": "RMSE(d)"}[metric]
+    win = winners(cells).reset_index(drop=True)
+    L = [f"| amplitude | outliers | best {label} (mean ± 95 % CI) | runner-up: ratio to the best | "
+         f"{NEW}: ratio to the best | {NEW} within 5 % | failed / exploded runs |", "|---|---|---|---|---|---|---|"]
+    groups = list(cells.groupby(cell_labels(cells, CELL_KEYS), sort=False))
+    for (_, g), (_, w) in zip(groups, win.iterrows(), strict=True):
+        amp, prob, size = g.iloc[0][["d_amplitude", "outlier_prob", "outlier_size"]]
+        mine = g[g.method == NEW]
+        pg = (_ratio(mine.iloc[0]), "yes" if mine.iloc[0]["within5"] else "**no**") if len(mine) else ("-", "-")
+        ru = (f"{w.runner_up} {fmt_ci(w.runner_up_ratio, w.runner_up_ratio_ci95)}" if w.runner_up else "-")
+        L.append(f"| {amp[0]:g}, {amp[1]:g} | {_outliers(prob, size)} | {w.best} {fmt_ci(w.best_mean, w.best_ci95)} | "
+                 f"{ru} | {pg[0]} | {pg[1]} | {_bad(g)} |")
+    shown = [m for m in methods if m in set(cells.method)]
+    L += ["", f"Every method's {label} over the cell's best (paired ratio ± 95 % CI; **best**: the best's mean):", "",
+          "| amplitude | outliers | " + " | ".join(shown) + " |", "|---|---|" + "---|" * len(shown)]
+    for _, g in groups:
+        amp, prob, size = g.iloc[0][["d_amplitude", "outlier_prob", "outlier_size"]]
+        by = g.set_index("method")
+        L.append(f"| {amp[0]:g}, {amp[1]:g} | {_outliers(prob, size)} | "
+                 + " | ".join(_ratio(by.loc[m]) if m in by.index else "-" for m in shown) + " |")
+    return L
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--store", default=None, help="a store directory (resumable; a re-run only reformats)")
-    ap.add_argument("--config", default=str(HERE / "map.toml"))
-    ap.add_argument("--timing", default=None,
-                    help="the computing run's timing sentence, when this invocation only reformats a store")
+    from drise_opt.experiments.report import script_parser
+
+    ap = script_parser(__doc__.splitlines()[0], "")
+    ap.add_argument("--scenario", choices=sorted(SCENARIOS), default="linear")
+    ap.add_argument("--runs", type=int, default=None, help="runs per cell (default: the config's)")
+    ap.add_argument("--n-jobs", type=int, default=None, help="worker processes across cells (default: the config's)")
+    ap.add_argument("--runs-csv", action="store_true", help="also write the per-run table runs.csv.gz")
     args = ap.parse_args(argv)
     os.environ.setdefault("MPLBACKEND", "Agg")
-    from drise_opt.experiments import sweep
+    import matplotlib.pyplot as plt
+
     from drise_opt.experiments.config import load_sweep_config
+    from drise_opt.experiments.plots import regime_map
+    from drise_opt.experiments.regime import CELL_KEYS, cell_labels, regime_cells
+    from drise_opt.experiments.report import timed_sweep, write_page
 
-    cfg = load_sweep_config(args.config)
-    t0, c0, load0 = time.perf_counter(), time.process_time(), os.getloadavg()
-    res = sweep(cfg.experiment, cfg.grid, runs=cfg.runs, seed=cfg.seed, base=cfg.base, n_jobs=cfg.n_jobs,
-                store=args.store, progress=True)
-    wall, cpu, load1 = time.perf_counter() - t0, time.process_time() - c0, os.getloadavg()
-    out = HERE / "map_out"
-    out.mkdir(exist_ok=True)
-    runs, s = res.runs, res.summary()
-    runs.drop(columns=["methods"], errors="ignore").to_csv(out / "runs.csv", index=False)
-    s.drop(columns=["methods"], errors="ignore").to_csv(out / "summary.csv", index=False)
-    rows = analyse(runs, s)
-    figure(rows, HERE / "map.png")
+    sc = SCENARIOS[args.scenario]
+    cfg = load_sweep_config(args.config or HERE / sc["config"])
+    res, timing = timed_sweep(cfg, store=args.store, runs=args.runs, n_jobs=args.n_jobs)
+    runs = res.runs
+    n = int(runs["run"].nunique())
+    out = HERE / "map_out" / args.scenario
+    out.mkdir(parents=True, exist_ok=True)
+    res.summary().to_csv(out / "summary.csv", index=False)
+    if args.runs_csv:
+        runs.to_csv(out / "runs.csv.gz", index=False)
+    methods = list(cfg.base.methods)
+    cells = {m: regime_cells(runs, metric=m) for m in ("rmse_x", "rmse_d")}
+    for m, c in cells.items():
+        c.to_csv(out / f"cells_{m[-1]}.csv", index=False)
+    what = {"rmse_x": "RMSE(x)", "rmse_d": "RMSE(d)"}
+    for m, suffix in (("rmse_x", ""), ("rmse_d", "_d")):
+        shown = [x for x in methods if x in set(cells[m].method)]
+        fig = regime_map(cells[m], title=f"{args.scenario} regime map, {what[m]}, {n} runs per cell", methods=shown)
+        fig.savefig(HERE / f"{sc['figure']}{suffix}.png", dpi=110)
+        plt.close(fig)
 
-    n_cells, n = len(rows), cfg.runs
-    wins = sum(r["ratio_x"] < 1 for r in rows)
-    w5x = sum(r["within5_x"] for r in rows)
-    w5d = sum(r["within5_d"] for r in rows)
-    L = ["# Input change or outlier: a preliminary regime map (generated)", "",
-         "Regenerate: `OPENBLAS_NUM_THREADS=1 python papers/input_vs_outlier/make_map.py` (config "
-         "[`map.toml`](map.toml); `drise-opt sweep papers/input_vs_outlier/map.toml` runs the same sweep).", "",
-         f"The linear demo (`drise_opt.experiments.linear`: constant-velocity target, square-wave unknown "
-         f"acceleration `sign(sin(0.05 k)) a`, 400 steps, `C = I`), {n_cells} cells x {n} runs (seed {cfg.seed}), "
-         f"every estimator of the experiment except the per-step SDP filter, and PG-ISE "
-         f"(`papers/derivations/input_vs_outlier.md`; `Contamination(eps=0.05)`, window 3). Outliers: "
-         f"with the given probability per step and component, +-size measurement standard deviations. "
-         f"Measured on {platform.node() or 'this machine'} ({platform.python_version()}), one process: "
-         + (args.timing or f"{wall:.0f} s wall, {cpu:.0f} s CPU, load average {load0[0]:.1f} before, "
-                           f"{load1[0]:.1f} after.") , "",
-         f"**This is the preliminary map** ({n} runs per cell, linear demo only). The 1,000-runs-per-cell map "
-         "and the vehicle map of the issue remain to be run.", "",
-         f"PG-ISE has the lowest mean RMSE(x) in {wins} of {n_cells} cells; its RMSE(x) is within 5 % of the "
-         f"cell's best other estimator with 95 % confidence (paired upper bound of "
-         f"RMSE(PG) - 1.05 RMSE(best) below 0) in {w5x} of {n_cells}, and its RMSE(d) in {w5d} of {n_cells}. "
-         f"PG-ISE failed in {sum(r['mine_failed'] for r in rows)} runs.", "",
-         "| amplitude | outliers | PG-ISE RMSE(x) | best other (RMSE(x)) | ratio | PG - best, 95 % CI | within 5 % | "
-         "PG-ISE RMSE(d) | best other (RMSE(d)) | ratio d | within 5 % (d) | failed runs of others |",
-         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        o = "none" if r["prob"] == 0 else f"{r['prob']:g} x {r['size']:g} σ"
-        L.append(f"| {r['amp'][0]:g}, {r['amp'][1]:g} | {o} | {r['mine_x']:.3f} ± {r['mine_x_ci']:.3f} | "
-                 f"{r['best_x']} ({r['best_x_val']:.3f}) | {r['ratio_x']:.2f} | {r['diff_x']:+.3f} ± {r['diff_x_ci']:.3f} | "
-                 f"{'yes' if r['within5_x'] else 'no'} | {r['mine_d']:.2f} | {r['best_d']} ({r['best_d_val']:.2f}) | "
-                 f"{r['ratio_d']:.2f} | {'yes' if r['within5_d'] else 'no'} | {r['failed_names'] or '-'} |")
-    L += ["", "![regime map](map.png)", "",
-          "(Outlier size has no effect without outliers; the one cell per amplitude stands for all three sizes. "
-          "Estimators with failed runs in a cell are not candidates for that cell's best.)", ""]
-    md = HERE / "map.md"
-    tail = ""
-    if md.exists():
-        old = md.read_text()
-        if DISCUSSION in old:
-            tail = old[old.index(DISCUSSION):]
-    md.write_text("\n".join(L) + "\n" + (tail or DISCUSSION + "\n\n(to be written)\n"))
-    print(f"wrote {md} ({wall:.0f} s)", file=sys.stderr)
+    cx, cd = cells["rmse_x"], cells["rmse_d"]
+    n_cells = len(set(cell_labels(cx, CELL_KEYS)))
+    mine_x, mine_d = cx[cx.method == NEW], cd[cd.method == NEW]
+    timing_text = args.timing or timing.sentence(f"with {cfg.n_jobs if args.n_jobs is None else args.n_jobs} "
+                                                 f"worker process(es) across cells")
+    cfg_name = sc["config"]
+    L = [f"# Input change or outlier: the {args.scenario} regime map (generated)", "",
+         f"Regenerate: `OPENBLAS_NUM_THREADS=1 python papers/input_vs_outlier/make_map.py --scenario {args.scenario} "
+         f"--runs {n}` (config [`{cfg_name}`]({cfg_name}); `drise-opt sweep papers/input_vs_outlier/{cfg_name}` runs "
+         "the same sweep). Outputs: `map_out/" + args.scenario + "/` (`summary.csv`, `cells_x.csv`, `cells_d.csv`) "
+         f"and the figures below.", "",
+         f"The scenario is {sc['what'].format(steps=cfg.base.steps, dt=cfg.base.dt, plant=getattr(cfg.base, 'plant', ''))}. {n_cells} cells x {n} runs (seed {cfg.seed}; run r has the same noise and "
+         "input in every cell with the same outlier setting, and for every method of a cell). Outliers: with the given "
+         "probability per step and component, ±size measurement standard deviations. "
+         f"Estimators: {', '.join(methods)} (`drise_opt.experiments.estimators`; thetas, eps, radius and "
+         f"tolerance as in the config's base). {NEW} is main's: {pg_version()}.", "",
+         f"Computing run: {timing_text}", "",
+         "How to read the tables (`drise_opt.experiments.regime`): *best* is the method with the lowest mean among "
+         "those with no failed and no exploded run (never the measurement-only baseline); ratios are "
+         "mean(method) / mean(best) over the runs both completed, paired by run, with the delta method's 95 % "
+         f"half-width; *within 5 %* is the paired test `mean(a_r - 1.05 b_r) + half-width < 0`; a run *exploded* when it "
+         "did not fail but its RMSE exceeds 10 times the median of the cell's best method. Means are over the runs "
+         "that did not fail (exploded runs included).", "",
+         f"**{NEW}**: best RMSE(x) in {int(mine_x.is_best.sum())} of {n_cells} cells, within 5 % of the best in "
+         f"{int(mine_x.within5.sum())}; best RMSE(d) in {int(mine_d.is_best.sum())}, within 5 % in "
+         f"{int(mine_d.within5.sum())}; {int(mine_x.runs_failed.sum())} failed and {int(mine_x.runs_exploded.sum())} "
+         f"exploded runs over all cells.", "",
+         f"## RMSE(x)", "", f"![regime map, RMSE(x)]({sc['figure']}.png)", "", *tables(cx, "rmse_x", methods), "",
+         f"## RMSE(d)", "", f"![regime map, RMSE(d)]({sc['figure']}_d.png)", "", *tables(cd, "rmse_d", methods), "",
+         "(Outlier size has no effect without outliers: the one cell per amplitude stands for all three sizes.)", ""]
+    write_page(HERE / sc["page"], L, placeholder="## Discussion\n\n(to be written)\n")
+    print(f"wrote {HERE / sc['page']}: {timing.sentence()}", file=sys.stderr)
     return 0
 
 
