@@ -151,7 +151,7 @@ def regime_map(cells: Any, title: str = "", methods: Sequence[str] | None = None
         if w["best"]:
             ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, color=colour.get(w["best"], "0.8"), alpha=0.55))
             nxt = f"\nnext x{w['runner_up_ratio']:.2f}" if np.isfinite(w["runner_up_ratio"]) else ""
-            ax.text(j, i, f"{w['best']}{nxt}", ha="center", va="center", fontsize=5)
+            ax.text(j, i, f"{w['best'].replace(' (', chr(10) + '(')}{nxt}", ha="center", va="center", fontsize=5)
     ax.set_title("best method (lowest mean) and the runner-up's ratio to it", fontsize=8)
     norm = LogNorm(vmin=1.0, vmax=saturate)
     for ax, m in zip(flat[1:], methods, strict=False):
@@ -169,8 +169,9 @@ def regime_map(cells: Any, title: str = "", methods: Sequence[str] | None = None
             else:
                 txt = "-"
             bad = ", ".join(f"{k}{int(r[c])}" for k, c in (("f", "runs_failed"), ("e", "runs_exploded")) if r[c])
+            dark = np.isfinite(G[i, j]) and G[i, j] >= 2.0
             ax.text(j, i, txt + (f"\n{bad}" if bad else ""), ha="center", va="center", fontsize=5.5,
-                    color="firebrick" if bad else "black")
+                    color=("gold" if dark else "firebrick") if bad else ("white" if dark else "black"))
         im = ax.imshow(G, aspect="auto", cmap="Blues", norm=norm)
         ax.set_title(f"{m}: ratio to the cell's best, 95 % CI", fontsize=8)
     for ax in flat[: len(methods) + 1]:
@@ -179,8 +180,11 @@ def regime_map(cells: Any, title: str = "", methods: Sequence[str] | None = None
     for ax in flat[len(methods) + 1:]:
         ax.axis("off")
     if len(methods):
-        fig.colorbar(im, ax=flat.tolist(), shrink=0.5, aspect=40,
-                     label=f"ratio to the cell's best (saturates at {saturate:g})")
+        ticks = [t for t in (1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 10.0) if t <= saturate]
+        cb = fig.colorbar(im, ax=flat.tolist(), shrink=0.5, aspect=40, ticks=ticks,
+                          label=f"ratio to the cell's best (saturates at {saturate:g})")
+        cb.ax.set_yticklabels([f"{t:g}" for t in ticks])
+        cb.ax.minorticks_off()
     fig.suptitle(title + ("\n" if title else "") + "rows: input amplitude; columns: outliers (probability per step "
                  "and component x size); f: failed runs, e: exploded runs", fontsize=9)
     return fig
