@@ -8,7 +8,11 @@
   ``vehicle_outputs``, ``metrics``), Wang & Ye's benchmark (:mod:`~drise_opt.experiments.wang_ye`)
   and the closed-form theta map (:mod:`~drise_opt.experiments.theta_map`);
 * :func:`sweep`, which runs any experiment over a grid of settings serially, on local processes
-  or on a Dask cluster, with a resumable store.
+  or on a Dask cluster, with a resumable store;
+* reading a sweep: :mod:`~drise_opt.experiments.regime` (which method wins in each cell, by how
+  much, with paired 95 % intervals, failed and exploded runs), :mod:`~drise_opt.experiments.plots`
+  (heat maps, lines with bands, the regime map) and :mod:`~drise_opt.experiments.report` (what the
+  scripts that turn a sweep into a page share).
 """
 
 from .linear import LinearExperiment, LinearScenario
