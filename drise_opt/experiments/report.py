@@ -22,8 +22,7 @@ import numpy as np
 from ..errors import ParameterRangeError
 from .protocol import mean_ci95
 
-__all__ = ["DISCUSSION", "SweepTiming", "fmt_ci", "paired_difference", "script_parser", "timed_sweep",
-           "write_page"]
+__all__ = ["DISCUSSION", "SweepTiming", "fmt_ci", "paired_difference", "script_parser", "timed_sweep", "write_page"]
 
 #: The heading from which a generated page is hand-written (kept by :func:`write_page`).
 DISCUSSION = "## Discussion"
@@ -58,8 +57,10 @@ def _select(runs: Any, query: Mapping[str, Any], metric: str) -> Any:
     mask = np.ones(len(runs), dtype=bool)
     for key, value in query.items():
         if key not in runs.columns:
-            raise ParameterRangeError(f"query names column {key!r}, which the table does not have "
-                                      f"(columns: {', '.join(map(str, runs.columns))})")
+            raise ParameterRangeError(
+                f"query names column {key!r}, which the table does not have "
+                f"(columns: {', '.join(map(str, runs.columns))})"
+            )
         col = runs[key]
         if isinstance(value, tuple):  # tuple-valued columns (amplitudes, method lists) compare whole
             mask &= np.array([x == value for x in col], dtype=bool)
@@ -68,8 +69,9 @@ def _select(runs: Any, query: Mapping[str, Any], metric: str) -> Any:
     return runs[mask & ~runs["failed"].to_numpy(dtype=bool)].set_index("run")[metric]
 
 
-def paired_difference(runs: Any, a: Mapping[str, Any], b: Mapping[str, Any], metric: str = "rmse_x",
-                      factor: float = 1.0) -> tuple[float, float, int]:
+def paired_difference(
+    runs: Any, a: Mapping[str, Any], b: Mapping[str, Any], metric: str = "rmse_x", factor: float = 1.0
+) -> tuple[float, float, int]:
     """Mean, 95 % CI half-width and count of ``metric(a) - factor * metric(b)`` over the runs where
     both succeeded, paired by run index (run ``r`` has the same noise in both).
 
@@ -103,8 +105,11 @@ def script_parser(description: str, config: str | Path) -> argparse.ArgumentPars
     ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--store", default=None, help="a store directory (resumable; a re-run only reformats)")
     ap.add_argument("--config", default=str(config))
-    ap.add_argument("--timing", default=None,
-                    help="the sentence on the computing run's time, when this invocation only reads a store")
+    ap.add_argument(
+        "--timing",
+        default=None,
+        help="the sentence on the computing run's time, when this invocation only reads a store",
+    )
     return ap
 
 
@@ -115,7 +120,9 @@ class SweepTiming:
     Attributes
     ----------
     wall, cpu : float
-        Seconds (CPU of this process only: worker processes are not counted).
+        Seconds. CPU counts this process and the local worker processes it has waited for
+        (``resource.RUSAGE_CHILDREN``, where the platform has it); a Dask cluster's workers are
+        not counted.
     load_before, load_after : float
         One-minute load averages.
     """
@@ -133,12 +140,21 @@ class SweepTiming:
         where : str
             How it ran (e.g. ``"on 2 worker processes"``).
         """
-        return (f"{self.wall:.0f} s wall, {self.cpu:.0f} s CPU {where} (Python {platform.python_version()}, "
-                f"load average {self.load_before:.1f} before, {self.load_after:.1f} after).")
+        return (
+            f"{self.wall:.0f} s wall, {self.cpu:.0f} s CPU {where} (Python {platform.python_version()}, "
+            f"load average {self.load_before:.1f} before, {self.load_after:.1f} after)."
+        )
 
 
-def timed_sweep(config: Any, *, store: str | None = None, progress: bool = True, n_jobs: int | None = None,
-                chunk_runs: int | None = None, runs: int | None = None) -> tuple[Any, SweepTiming]:
+def timed_sweep(
+    config: Any,
+    *,
+    store: str | None = None,
+    progress: bool = True,
+    n_jobs: int | None = None,
+    chunk_runs: int | None = None,
+    runs: int | None = None,
+) -> tuple[Any, SweepTiming]:
     """Run a loaded sweep configuration (:func:`~drise_opt.experiments.config.load_sweep_config`)
     through :func:`~drise_opt.experiments.sweep` and time it.
 
@@ -155,15 +171,34 @@ def timed_sweep(config: Any, *, store: str | None = None, progress: bool = True,
     """
     from .sweep import sweep
 
-    load0, t0, c0 = os.getloadavg()[0], time.perf_counter(), time.process_time()
-    res = sweep(config.experiment, config.grid, runs=config.runs if runs is None else runs, seed=config.seed,
-                base=config.base, n_jobs=config.n_jobs if n_jobs is None else n_jobs,
-                chunk_runs=config.chunk_runs if chunk_runs is None else chunk_runs, store=store, progress=progress)
-    return res, SweepTiming(time.perf_counter() - t0, time.process_time() - c0, load0, os.getloadavg()[0])
+    load0, t0, c0 = os.getloadavg()[0], time.perf_counter(), _cpu_seconds()
+    res = sweep(
+        config.experiment,
+        config.grid,
+        runs=config.runs if runs is None else runs,
+        seed=config.seed,
+        base=config.base,
+        n_jobs=config.n_jobs if n_jobs is None else n_jobs,
+        chunk_runs=config.chunk_runs if chunk_runs is None else chunk_runs,
+        store=store,
+        progress=progress,
+    )
+    return res, SweepTiming(time.perf_counter() - t0, _cpu_seconds() - c0, load0, os.getloadavg()[0])
 
 
-def write_page(path: str | Path, lines: Sequence[str], *, heading: str = DISCUSSION,
-               placeholder: str | None = None) -> str:
+def _cpu_seconds() -> float:
+    """CPU seconds of this process plus those of its exited, waited-for children (worker processes)."""
+    try:
+        import resource
+    except ImportError:  # not on this platform: this process only
+        return time.process_time()
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + kids.ru_utime + kids.ru_stime
+
+
+def write_page(
+    path: str | Path, lines: Sequence[str], *, heading: str = DISCUSSION, placeholder: str | None = None
+) -> str:
     """Write the generated ``lines`` to ``path``, then the page's hand-written part (from ``heading``
     on, as it stands in the existing file, trailing blank lines trimmed); returns the text written.
 
@@ -180,7 +215,7 @@ def write_page(path: str | Path, lines: Sequence[str], *, heading: str = DISCUSS
     """
     path = Path(path)
     old = path.read_text() if path.exists() else ""
-    tail = old[old.index(heading):] if heading in old else (placeholder or "")
+    tail = old[old.index(heading) :] if heading in old else (placeholder or "")
     text = "\n".join([*lines, tail.rstrip(), ""]) if tail else "\n".join(lines)
     path.write_text(text)
     return text
