@@ -1,9 +1,15 @@
 # pre-commit install  (then ruff and mypy run on every commit, as .ci/run runs them)
 # The hooks use the project's environment (language: system): pip install -e ".[lint,test,dask]"
-# so that mypy sees numpy's and casadi's types exactly as CI does. `ruff format` is not enforced.
+# so that mypy sees numpy's and casadi's types exactly as CI does. The notebooks are linted, not formatted ([tool.ruff.format] exclude).
 repos:
   - repo: local
     hooks:
+      - id: ruff-format
+        name: ruff format
+        entry: ruff format
+        language: system
+        types: [python]
+        files: ^(drise_opt|tests|benchmarks|papers)/
       - id: ruff
         name: ruff check
         entry: ruff check

@@ -48,8 +48,10 @@ def main() -> None:
     ap.add_argument("--check", type=int, nargs="*", default=[0, 499, 999])
     a = ap.parse_args()
     cfg = VehicleExperiment(steps=a.steps)
-    print(f"python {platform.python_version()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}, "
-          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
+    print(
+        f"python {platform.python_version()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}, "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}"
+    )
     small, large, big = [], [], None
     for _ in range(a.repeats):  # interleaved
         small.append(_timed(cfg, 10, 1)[0])
@@ -60,10 +62,14 @@ def main() -> None:
         f"runs={a.runs} ({a.workers} workers):       median {statistics.median(large):.1f} s  "
         f"{[f'{x:.1f}' for x in large]}"
     )
-    print(f"CPU time (user + system, all processes): runs=10 {statistics.median(CPU[10]):.1f} s, "
-          f"runs={a.runs} {statistics.median(CPU[a.runs]):.1f} s (less sensitive to other jobs than wall time)")
-    print(f"per closed loop (R={a.runs}): {statistics.median(large) / (a.runs * len(cfg.methods)) * 1e3:.2f} ms "
-          f"vs {statistics.median(small) / (10 * len(cfg.methods)) * 1e3:.2f} ms at R=10")
+    print(
+        f"CPU time (user + system, all processes): runs=10 {statistics.median(CPU[10]):.1f} s, "
+        f"runs={a.runs} {statistics.median(CPU[a.runs]):.1f} s (less sensitive to other jobs than wall time)"
+    )
+    print(
+        f"per closed loop (R={a.runs}): {statistics.median(large) / (a.runs * len(cfg.methods)) * 1e3:.2f} ms "
+        f"vs {statistics.median(small) / (10 * len(cfg.methods)) * 1e3:.2f} ms at R=10"
+    )
     worst = 0.0
     b = big.extras
     for r in a.check:

@@ -58,9 +58,13 @@ def main(argv: Sequence[str] | None = None) -> str:
     ap.add_argument("--repeats", type=int, default=41)
     a = ap.parse_args(argv)
     N, rng = a.vehicles, np.random.default_rng(0)
-    lines = [f"python {platform.python_version()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}, "
-             f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, {N} vehicles, {a.repeats} repeats",
-             "", "| part | baseline | new | baseline / new |", "|---|---|---|---|"]
+    lines = [
+        f"python {platform.python_version()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}, "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, {N} vehicles, {a.repeats} repeats",
+        "",
+        "| part | baseline | new | baseline / new |",
+        "|---|---|---|---|",
+    ]
 
     def row(name, base, new, t):
         lines.append(f"| {name} | {t[base] * 1e3:.3f} ms | {t[new] * 1e3:.3f} ms | {t[base] / t[new]:.1f} |")
@@ -72,8 +76,14 @@ def main(argv: Sequence[str] | None = None) -> str:
     ref = _separate(vm, X, U, D)
     for m in (vm, jit):
         assert all(np.array_equal(p, q) for p, q in zip(m.linearize_batch(X, U, D), ref, strict=True))
-    t = _interleaved({"four calls": lambda: _separate(vm, X, U, D), "fused": lambda: vm.linearize_batch(X, U, D),
-                      "fused jit": lambda: jit.linearize_batch(X, U, D)}, a.repeats)
+    t = _interleaved(
+        {
+            "four calls": lambda: _separate(vm, X, U, D),
+            "fused": lambda: vm.linearize_batch(X, U, D),
+            "fused jit": lambda: jit.linearize_batch(X, U, D),
+        },
+        a.repeats,
+    )
     row("prediction: four mapped calls -> `linearize_batch`, virtual machine", "four calls", "fused", t)
     row("prediction: four mapped calls -> `linearize_batch`, jit", "four calls", "fused jit", t)
 
@@ -94,11 +104,17 @@ def main(argv: Sequence[str] | None = None) -> str:
     xp, yp, chord = _padded(path, width)
     local = dict(centre=40, n=path.n)
     for kw in ({}, local):
-        assert np.array_equal(_window_argmin(xp, yp, chord, px, py, start, width, **kw)[0],
-                              _full_window(xp, yp, px, py, start, width)[1])
-    t = _interleaved({"full": lambda: _full_window(xp, yp, px, py, start, width),
-                      "coarse": lambda: _window_argmin(xp, yp, chord, px, py, start, width),
-                      "local": lambda: _window_argmin(xp, yp, chord, px, py, start, width, **local)}, a.repeats)
+        assert np.array_equal(
+            _window_argmin(xp, yp, chord, px, py, start, width, **kw)[0], _full_window(xp, yp, px, py, start, width)[1]
+        )
+    t = _interleaved(
+        {
+            "full": lambda: _full_window(xp, yp, px, py, start, width),
+            "coarse": lambda: _window_argmin(xp, yp, chord, px, py, start, width),
+            "local": lambda: _window_argmin(xp, yp, chord, px, py, start, width, **local),
+        },
+        a.repeats,
+    )
     row(f"nearest-sample search, {L} positions 0.5 m off: full window -> coarse-then-fine", "full", "coarse", t)
     row(f"nearest-sample search, {L} positions 0.5 m off: full window -> local, then coarse", "full", "local", t)
 
@@ -127,8 +143,10 @@ def main(argv: Sequence[str] | None = None) -> str:
     assert all(np.array_equal(p.d, q.d) for p, q in zip(draws(per_step), draws(sq), strict=True))
     t = _interleaved({"loop": lambda: draws(per_step), "seq": lambda: draws(sq)}, max(3, a.repeats // 6))
     t = {k: v * N / runs for k, v in t.items()}  # seconds for N runs
-    lines.append(f"| noise draws of {N} runs x {cfg.steps} steps: a Python call per step -> `SquareWaveInput.sequence` "
-                 f"| {t['loop']:.2f} s | {t['seq']:.2f} s | {t['loop'] / t['seq']:.1f} |")
+    lines.append(
+        f"| noise draws of {N} runs x {cfg.steps} steps: a Python call per step -> `SquareWaveInput.sequence` "
+        f"| {t['loop']:.2f} s | {t['seq']:.2f} s | {t['loop'] / t['seq']:.1f} |"
+    )
     text = "\n".join(lines)
     print(text)
     return text

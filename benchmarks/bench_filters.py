@@ -113,9 +113,11 @@ def single_trajectory(steps: int, repeats: int) -> list[tuple[str, float, float]
         items[f"{name} [numpy]"] = timed(make, "numpy")
         items[f"{name} [compiled]"] = timed(make, "compiled")
     items["Wasserstein rho=0.1 [numpy]"] = timed(
-        lambda: do.WassersteinKalmanFilter(system, np.zeros(4), np.eye(4), radius=0.1), "numpy")
+        lambda: do.WassersteinKalmanFilter(system, np.zeros(4), np.eye(4), radius=0.1), "numpy"
+    )
     items["KL c=0.05 [numpy]"] = timed(
-        lambda: do.KLRobustKalmanFilter(system, np.zeros(4), np.eye(4), tolerance=0.05), "numpy")
+        lambda: do.KLRobustKalmanFilter(system, np.zeros(4), np.eye(4), tolerance=0.05), "numpy"
+    )
     for f in items.values():  # warm up: builds (or loads) the compiled libraries
         f()
     med = _median_interleaved(items, repeats)
@@ -180,8 +182,13 @@ print(base / 1024, peak / 1024, (res.x.nbytes + res.d.nbytes) / 2**20, Y.nbytes 
 def memory(B: int, N: int, backend: str) -> tuple[float, float, float, float, float]:
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     code = _MEMORY_CHILD.format(root=root, B=B, N=N, backend=backend)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=dict(os.environ, OPENBLAS_NUM_THREADS="1"),
+    )
     base, peak, kept, inp, dt = (float(v) for v in out.stdout.split())
     return base, peak, kept, inp, dt
 
@@ -205,9 +212,11 @@ def machine() -> str:
         fp = filterpy.__version__
     except Exception:  # pragma: no cover - filterpy is a test dependency
         fp = "absent"
-    return (f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, numpy {np.__version__}, "
-            f"scipy {scipy.__version__}, casadi {casadi.__version__}, filterpy {fp}; "
-            f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
+    return (
+        f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, numpy {np.__version__}, "
+        f"scipy {scipy.__version__}, casadi {casadi.__version__}, filterpy {fp}; "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}"
+    )
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -223,21 +232,33 @@ def main(argv: list[str] | None = None) -> str:
     if args.quick:
         args.steps, args.repeats, args.batches, args.batch_steps = 40, 1, "1,3", 10
     lines = [f"Machine: {machine()}", ""]
-    lines += [f"## Single trajectory ({args.steps} steps, median of {args.repeats})", "",
-              "| estimator [backend] | us/step | ratio to filterpy |", "|---|---:|---:|"]
+    lines += [
+        f"## Single trajectory ({args.steps} steps, median of {args.repeats})",
+        "",
+        "| estimator [backend] | us/step | ratio to filterpy |",
+        "|---|---:|---:|",
+    ]
     for name, t, r in single_trajectory(args.steps, args.repeats):
         lines.append(f"| {name} | {1e6 * t:.2f} | {r:.3f} |")
     sizes = [int(b) for b in args.batches.split(",") if b]
-    lines += ["", f"## Batches ({args.batch_steps} steps per trial; baseline: the single-trajectory numpy loop)", "",
-              "| estimator | B | path | us/trial-step | ratio to the loop | loop us/step |",
-              "|---|---:|---|---:|---:|---:|"]
+    lines += [
+        "",
+        f"## Batches ({args.batch_steps} steps per trial; baseline: the single-trajectory numpy loop)",
+        "",
+        "| estimator | B | path | us/trial-step | ratio to the loop | loop us/step |",
+        "|---|---:|---|---:|---:|---:|",
+    ]
     for name, B, path, t, r, loop in batches(sizes, args.batch_steps, args.repeats, min(args.steps, 500)):
         lines.append(f"| {name} | {B} | {path} | {1e6 * t:.3f} | {r:.4f} | {1e6 * loop:.1f} |")
     if args.memory or args.quick:
         B, N = (10_000, 2_000) if not args.quick else (20, 30)
-        lines += ["", f"## Memory: DRISE, per-trial theta, B = {B} x {N} steps, keep=('x', 'd')", "",
-                  "| backend | peak RSS [MiB] | RSS before the run [MiB] | kept x, d [MiB] | input Y [MiB] | run [s] |",
-                  "|---|---:|---:|---:|---:|---:|"]
+        lines += [
+            "",
+            f"## Memory: DRISE, per-trial theta, B = {B} x {N} steps, keep=('x', 'd')",
+            "",
+            "| backend | peak RSS [MiB] | RSS before the run [MiB] | kept x, d [MiB] | input Y [MiB] | run [s] |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
         for backend in ("numpy", "compiled"):
             base, peak, kept, inp, dt = memory(B, N, backend)
             lines.append(f"| {backend} | {peak:.0f} | {base:.0f} | {kept:.0f} | {inp:.0f} | {dt:.1f} |")

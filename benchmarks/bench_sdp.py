@@ -100,7 +100,8 @@ def _load_baseline(directory: str):
     """The package ``directory/drise_opt`` imported as ``drise_opt_baseline`` (relative imports only)."""
     root = Path(directory) / "drise_opt"
     spec = importlib.util.spec_from_file_location(
-        "drise_opt_baseline", root / "__init__.py", submodule_search_locations=[str(root)])
+        "drise_opt_baseline", root / "__init__.py", submodule_search_locations=[str(root)]
+    )
     if spec is None or spec.loader is None:
         raise SystemExit(f"--baseline: no package at {root}")
     mod = importlib.util.module_from_spec(spec)
@@ -186,16 +187,26 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--l", type=int, default=4)
     ap.add_argument("--p", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--modes", nargs="+", default=["sdp", "closed_form"],
-                    choices=["sdp", "closed_form"])
-    ap.add_argument("--no-direct", action="store_true",
-                    help="re-solve through cvxpy.Problem.solve instead of the direct path")
-    ap.add_argument("--solver-opts", type=json.loads, default={},
-                    help='extra Clarabel options as JSON, e.g. \'{"iterative_refinement_enable": true}\'')
-    ap.add_argument("--baseline", metavar="DIR",
-                    help="also time DIR/drise_opt (another commit), interleaved, and print the ratios")
-    ap.add_argument("--accuracy", type=int, default=0, metavar="N",
-                    help="instead of timing: the max-min SDP's miss of Theorem 3 on N random instances")
+    ap.add_argument("--modes", nargs="+", default=["sdp", "closed_form"], choices=["sdp", "closed_form"])
+    ap.add_argument(
+        "--no-direct", action="store_true", help="re-solve through cvxpy.Problem.solve instead of the direct path"
+    )
+    ap.add_argument(
+        "--solver-opts",
+        type=json.loads,
+        default={},
+        help="extra Clarabel options as JSON, e.g. '{\"iterative_refinement_enable\": true}'",
+    )
+    ap.add_argument(
+        "--baseline", metavar="DIR", help="also time DIR/drise_opt (another commit), interleaved, and print the ratios"
+    )
+    ap.add_argument(
+        "--accuracy",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead of timing: the max-min SDP's miss of Theorem 3 on N random instances",
+    )
     a = ap.parse_args(argv)
     rng = np.random.default_rng(a.seed)
     data = _datasets(rng, a.reps, a.n, a.l, a.p)
@@ -212,24 +223,32 @@ def main(argv: list[str] | None = None) -> None:
         return
     direct = not a.no_direct
     load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
-    print(f"n={a.n} l={a.l} p={a.p} reps={a.reps} direct={direct} solver_opts={a.solver_opts} "
-          f"load average (1 min) at start {load}")
+    print(
+        f"n={a.n} l={a.l} p={a.p} reps={a.reps} direct={direct} solver_opts={a.solver_opts} "
+        f"load average (1 min) at start {load}"
+    )
     print(f"sets: x {sets['this'][1]}, v {sets['this'][2]}")
     print("medians in ms; ratio = rebuild / resolve (wall and CPU time)")
-    print(f"{'maxmin':>12} {'code':>8} {'cold':>7} {'build':>7} {'first':>7} {'rebuild':>8} {'resolve':>8} "
-          f"{'ratio':>6} {'reb_cpu':>8} {'res_cpu':>8} {'ratio':>6} {'solve':>7} {'clarabel':>8} {'iters':>5}")
+    print(
+        f"{'maxmin':>12} {'code':>8} {'cold':>7} {'build':>7} {'first':>7} {'rebuild':>8} {'resolve':>8} "
+        f"{'ratio':>6} {'reb_cpu':>8} {'res_cpu':>8} {'ratio':>6} {'solve':>7} {'clarabel':>8} {'iters':>5}"
+    )
     for mode in a.modes:
         res = bench(mode, data, a.n, a.l, a.p, sets, a.solver_opts, direct)
         for name, m in res.items():
             ms = {k: 1e3 * v for k, v in m.items()}
-            print(f"{mode:>12} {name:>8} {ms['cold']:7.2f} {ms['build']:7.2f} {ms['first']:7.2f} "
-                  f"{ms['rebuild']:8.2f} {ms['resolve']:8.2f} {m['ratio']:6.1f} "
-                  f"{ms['rebuild_cpu']:8.2f} {ms['resolve_cpu']:8.2f} {m['ratio_cpu']:6.1f} "
-                  f"{ms['solve']:7.2f} {ms['clarabel']:8.2f} {m['iters']:5.0f}")
+            print(
+                f"{mode:>12} {name:>8} {ms['cold']:7.2f} {ms['build']:7.2f} {ms['first']:7.2f} "
+                f"{ms['rebuild']:8.2f} {ms['resolve']:8.2f} {m['ratio']:6.1f} "
+                f"{ms['rebuild_cpu']:8.2f} {ms['resolve_cpu']:8.2f} {m['ratio_cpu']:6.1f} "
+                f"{ms['solve']:7.2f} {ms['clarabel']:8.2f} {m['iters']:5.0f}"
+            )
         if "baseline" in res:
             t, b = res["this"], res["baseline"]
-            print(f"{mode:>12} this / baseline: resolve {t['resolve'] / b['resolve']:.2f} (CPU "
-                  f"{t['resolve_cpu'] / b['resolve_cpu']:.2f}), clarabel {t['clarabel'] / b['clarabel']:.2f}")
+            print(
+                f"{mode:>12} this / baseline: resolve {t['resolve'] / b['resolve']:.2f} (CPU "
+                f"{t['resolve_cpu'] / b['resolve_cpu']:.2f}), clarabel {t['clarabel'] / b['clarabel']:.2f}"
+            )
 
 
 if __name__ == "__main__":

@@ -68,12 +68,16 @@ def accuracy(params) -> None:
         ref = zoh_reference(X0, U, params, servo_gain=gain)
         t_ref = time.perf_counter() - t0
         tight = zoh_reference(X0, U, params, servo_gain=gain, rtol=1e-10, atol=1e-12, method="DOP853")
-        print(f"\n{name}: 65 s, speed {ref[:, 3].min():.1f}-{ref[:, 3].max():.1f} m/s; "
-              f"reference {t_ref:.2f} s, its end position vs DOP853 rtol 1e-10: "
-              f"{np.hypot(*(ref[-1, :2] - tight[-1, :2])):.1e} m")
+        print(
+            f"\n{name}: 65 s, speed {ref[:, 3].min():.1f}-{ref[:, 3].max():.1f} m/s; "
+            f"reference {t_ref:.2f} s, its end position vs DOP853 rtol 1e-10: "
+            f"{np.hypot(*(ref[-1, :2] - tight[-1, :2])):.1e} m"
+        )
         print("  substeps  end position error [m]  max position error [m]  max |state error|")
-        rows = {f"RK4 x{n}": SingleTrackModel(params, substeps=n, steering_servo_gain=gain).simulate(X0, U)
-                for n in SUBSTEPS}
+        rows = {
+            f"RK4 x{n}": SingleTrackModel(params, substeps=n, steering_servo_gain=gain).simulate(X0, U)
+            for n in SUBSTEPS
+        }
         # SingleTrackPlant's own setting (RK45, rtol 1e-6, atol 1e-8), for comparison
         rows["RK45 1e-6"] = zoh_reference(X0, U, params, servo_gain=gain, rtol=1e-6, atol=1e-8)
         for label, X in rows.items():
@@ -151,7 +155,7 @@ def cost(params, steps: int, repeats: int) -> None:
         fn()
     times: dict[str, list[float]] = {n: [] for n in names}
     for r in range(repeats):
-        order = names[r % len(names):] + names[: r % len(names)]
+        order = names[r % len(names) :] + names[: r % len(names)]
         for n in order:
             times[n].append(contenders[n]())
     base = float(np.median(times[names[0]]))
@@ -167,10 +171,16 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=11)
     ap.add_argument("--skip-accuracy", action="store_true")
     args = ap.parse_args()
-    print(f"CPU: {cpu_model()} ({os.cpu_count()} logical CPUs); OPENBLAS_NUM_THREADS="
-          f"{os.environ.get('OPENBLAS_NUM_THREADS')}")
-    print("python " + platform.python_version() + ", " + ", ".join(
-        f"{p} {version(p)}" for p in ("numpy", "scipy", "casadi", "commonroad-vehicle-models")))
+    print(
+        f"CPU: {cpu_model()} ({os.cpu_count()} logical CPUs); OPENBLAS_NUM_THREADS="
+        f"{os.environ.get('OPENBLAS_NUM_THREADS')}"
+    )
+    print(
+        "python "
+        + platform.python_version()
+        + ", "
+        + ", ".join(f"{p} {version(p)}" for p in ("numpy", "scipy", "casadi", "commonroad-vehicle-models"))
+    )
     params = commonroad_vehicle2()
     if not args.skip_accuracy:
         accuracy(params)

@@ -86,10 +86,15 @@ def main(argv: list[str] | None = None) -> str:
             times[k].append(f())
     med = {k: float(np.median(v)) for k, v in times.items()}
     base = med["filterpy KalmanFilter"]
-    lines = ["# Constant-gain filters (single trajectory)", "",
-             f"Machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
-             f"numpy {np.__version__}; {steps} steps, median of {repeats} interleaved repetitions.", "",
-             "| item | us / step | ratio to filterpy |", "|---|---|---|"]
+    lines = [
+        "# Constant-gain filters (single trajectory)",
+        "",
+        f"Machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+        f"numpy {np.__version__}; {steps} steps, median of {repeats} interleaved repetitions.",
+        "",
+        "| item | us / step | ratio to filterpy |",
+        "|---|---|---|",
+    ]
     for k, v in med.items():
         lines.append(f"| {k} | {1e6 * v:.2f} | {v / base:.3f} |")
     lines += ["", "One-off stationary solve (SteadyState construction):", ""]

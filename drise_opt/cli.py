@@ -97,16 +97,24 @@ def build_parser() -> argparse.ArgumentParser:
         "square-wave acceleration and measurement outliers (drise_opt.experiments.linear).",
         allow_abbrev=False,
     )
-    demo.add_argument("--runs", type=_int_range(1, MAX_DEMO_RUNS, "a positive integer"), default=20,
-                      help=f"Monte Carlo runs, at most {MAX_DEMO_RUNS} (~0.1 s each; default 20)")
-    demo.add_argument("--steps", type=_steps, default=400,
-                      help=f"time steps per run, at most {MAX_STEPS} (default 400)")
+    demo.add_argument(
+        "--runs",
+        type=_int_range(1, MAX_DEMO_RUNS, "a positive integer"),
+        default=20,
+        help=f"Monte Carlo runs, at most {MAX_DEMO_RUNS} (~0.1 s each; default 20)",
+    )
+    demo.add_argument(
+        "--steps", type=_steps, default=400, help=f"time steps per run, at most {MAX_STEPS} (default 400)"
+    )
     demo.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63 - 1] (default 0)")
     demo.add_argument(
         "--outliers", type=_probability, default=0.03, help="outlier probability per entry (default 0.03)"
     )
-    demo.add_argument("--no-progress", action="store_true",
-                      help="accepted for scripts; the demo's runs are one batched call and show no progress bar")
+    demo.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="accepted for scripts; the demo's runs are one batched call and show no progress bar",
+    )
 
     rep = sub.add_parser(
         "reproduce",
@@ -119,42 +127,102 @@ def build_parser() -> argparse.ArgumentParser:
         allow_abbrev=False,
     )
     rep.add_argument("--out", type=_out_dir, default="drise_out", help="output directory (default ./drise_out)")
-    rep.add_argument("--plant", choices=["single-track", "kinematic"], default="single-track",
-                     help="plant: commonroad single-track (default) or the estimators' kinematic model")
-    rep.add_argument("--runs", type=_int_range(1, MAX_REPRODUCE_RUNS, "a positive integer"), default=3,
-                     help=f"Monte Carlo runs, at most {MAX_REPRODUCE_RUNS} (seconds each; default 3)")
+    rep.add_argument(
+        "--plant",
+        choices=["single-track", "kinematic"],
+        default="single-track",
+        help="plant: commonroad single-track (default) or the estimators' kinematic model",
+    )
+    rep.add_argument(
+        "--runs",
+        type=_int_range(1, MAX_REPRODUCE_RUNS, "a positive integer"),
+        default=3,
+        help=f"Monte Carlo runs, at most {MAX_REPRODUCE_RUNS} (seconds each; default 3)",
+    )
     rep.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63 - 1] (default 0)")
-    rep.add_argument("--steps", type=_int_range(2, MAX_STEPS, "an integer"), default=1300,
-                     help=f"steps per run, 2 to {MAX_STEPS} (default 1300)")
-    rep.add_argument("--outliers", type=_probability, default=0.0,
-                     help="probability per step of a 10-sigma outlier on every measured component (default 0)")
-    rep.add_argument("--paper-input", action="store_true",
-                     help="apply the paper's unknown input amplitude (1 rad, 10 m/s^2) instead of (0.05, 1)")
-    rep.add_argument("--d-amplitude", type=_float_range(0.0, 100.0, "a non-negative amplitude"), nargs=2,
-                     metavar=("BETA", "A"), default=None,
-                     help="unknown input amplitude: slip angle [rad] and acceleration [m/s^2] (default 0.05 1)")
-    rep.add_argument("--with-clipped-input", action="store_true",
-                     help="add a row 'DRISE (clip d)': DRISE with its Step-2 innovation clipped too "
-                     "(an extension, not in the paper)")
-    rep.add_argument("--methods", nargs="+", metavar="NAME", default=None,
-                     help="the rows, by name (default: DRISE ISE DRE KF 'measurement only'); any estimator of "
-                     "drise_opt.experiments.estimators: DRISE, ISE, DRE, KF, 'DRISE (clip d)', WKF, KLKF, W-DRISE, "
-                     "KL-DRISE, SDP, PG-ISE, 'DRISE (cons.)'")
-    rep.add_argument("--radius", type=_float_range(0.0, MAX_THETA, "a Wasserstein radius"), default=0.1,
-                     help="Wasserstein radius of WKF and W-DRISE, >= 0 (default 0.1)")
-    rep.add_argument("--tolerance", type=_float_range(0.0, MAX_THETA, "a KL tolerance"), default=0.01,
-                     help="KL tolerance of KLKF and KL-DRISE, >= 0 (default 0.01)")
-    rep.add_argument("--theta2x", type=_float_range(1.0, MAX_THETA, "theta2^x"), default=1.02,
-                     help="DRE/DRISE state ambiguity theta2^x, >= 1 (default 1.02)")
-    rep.add_argument("--theta2v", type=_float_range(1.0, MAX_THETA, "theta2^v"), default=1.02,
-                     help="DRE/DRISE noise ambiguity theta2^v, >= 1 (default 1.02)")
-    rep.add_argument("--eps", type=_float_range(0.0, 0.999, "eps"), default=0.05,
-                     help="DRE/DRISE contamination epsilon in [0, 1) (default 0.05)")
-    rep.add_argument("--first-run", type=_int_range(0, MAX_REPRODUCE_RUNS, "a non-negative integer"), default=0,
-                     help="index of the first run: runs first-run .. first-run + runs - 1, so that a "
-                     "Monte Carlo can be split over machines and merged by run index (default 0)")
-    rep.add_argument("--workers", type=_int_range(1, 1024, "a positive integer"), default=None,
-                     help="worker processes (default: the number of CPUs, at most 2 per 100 runs)")
+    rep.add_argument(
+        "--steps",
+        type=_int_range(2, MAX_STEPS, "an integer"),
+        default=1300,
+        help=f"steps per run, 2 to {MAX_STEPS} (default 1300)",
+    )
+    rep.add_argument(
+        "--outliers",
+        type=_probability,
+        default=0.0,
+        help="probability per step of a 10-sigma outlier on every measured component (default 0)",
+    )
+    rep.add_argument(
+        "--paper-input",
+        action="store_true",
+        help="apply the paper's unknown input amplitude (1 rad, 10 m/s^2) instead of (0.05, 1)",
+    )
+    rep.add_argument(
+        "--d-amplitude",
+        type=_float_range(0.0, 100.0, "a non-negative amplitude"),
+        nargs=2,
+        metavar=("BETA", "A"),
+        default=None,
+        help="unknown input amplitude: slip angle [rad] and acceleration [m/s^2] (default 0.05 1)",
+    )
+    rep.add_argument(
+        "--with-clipped-input",
+        action="store_true",
+        help="add a row 'DRISE (clip d)': DRISE with its Step-2 innovation clipped too "
+        "(an extension, not in the paper)",
+    )
+    rep.add_argument(
+        "--methods",
+        nargs="+",
+        metavar="NAME",
+        default=None,
+        help="the rows, by name (default: DRISE ISE DRE KF 'measurement only'); any estimator of "
+        "drise_opt.experiments.estimators: DRISE, ISE, DRE, KF, 'DRISE (clip d)', WKF, KLKF, W-DRISE, "
+        "KL-DRISE, SDP, PG-ISE, 'DRISE (cons.)'",
+    )
+    rep.add_argument(
+        "--radius",
+        type=_float_range(0.0, MAX_THETA, "a Wasserstein radius"),
+        default=0.1,
+        help="Wasserstein radius of WKF and W-DRISE, >= 0 (default 0.1)",
+    )
+    rep.add_argument(
+        "--tolerance",
+        type=_float_range(0.0, MAX_THETA, "a KL tolerance"),
+        default=0.01,
+        help="KL tolerance of KLKF and KL-DRISE, >= 0 (default 0.01)",
+    )
+    rep.add_argument(
+        "--theta2x",
+        type=_float_range(1.0, MAX_THETA, "theta2^x"),
+        default=1.02,
+        help="DRE/DRISE state ambiguity theta2^x, >= 1 (default 1.02)",
+    )
+    rep.add_argument(
+        "--theta2v",
+        type=_float_range(1.0, MAX_THETA, "theta2^v"),
+        default=1.02,
+        help="DRE/DRISE noise ambiguity theta2^v, >= 1 (default 1.02)",
+    )
+    rep.add_argument(
+        "--eps",
+        type=_float_range(0.0, 0.999, "eps"),
+        default=0.05,
+        help="DRE/DRISE contamination epsilon in [0, 1) (default 0.05)",
+    )
+    rep.add_argument(
+        "--first-run",
+        type=_int_range(0, MAX_REPRODUCE_RUNS, "a non-negative integer"),
+        default=0,
+        help="index of the first run: runs first-run .. first-run + runs - 1, so that a "
+        "Monte Carlo can be split over machines and merged by run index (default 0)",
+    )
+    rep.add_argument(
+        "--workers",
+        type=_int_range(1, 1024, "a positive integer"),
+        default=None,
+        help="worker processes (default: the number of CPUs, at most 2 per 100 runs)",
+    )
     rep.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
     swp = sub.add_parser(
@@ -191,27 +259,52 @@ def build_parser() -> argparse.ArgumentParser:
         ("theta3x", 0.0, 0.0, MAX_THETA, "mean radius of F_x"),
         ("theta3v", 0.0, 0.0, MAX_THETA, "mean radius of F_v"),
     ):
-        ver.add_argument(f"--{name}", type=_float_range(lo, hi), default=default,
-                         help=f"{what}, in [{lo:g}, {hi:g}]; default {default}")
-    ver.add_argument("--set", dest="set_kind", choices=["moment", "wasserstein", "kl"], default="moment",
-                     help="kind of the SDP's sets: moment (the thetas above, on the state and the noise), "
-                     "wasserstein (a Gelbrich ball of --radius on the joint law of (x, y)) or kl (a "
-                     "relative-entropy ball of --tolerance on it); default moment")
-    ver.add_argument("--radius", type=_float_range(0.0, MAX_THETA), default=0.1,
-                     help=f"Wasserstein radius for --set wasserstein, in [0, {MAX_THETA:g}]; default 0.1")
-    ver.add_argument("--tolerance", type=_float_range(0.0, MAX_THETA), default=0.05,
-                     help=f"KL tolerance (nats, with the Gaussian 1/2) for --set kl, in [0, {MAX_THETA:g}]; "
-                     "default 0.05")
-    ver.add_argument("--update", type=_update_spec, default=None, metavar="FILE.py:FUNC",
-                     help="verify a user's update function update(x_pred, P_pred, y, m) -> StepOutput | (x, P) "
-                     "(drise_opt.verify) from a Python file instead of --method")
-    ver.add_argument("--input", dest="unknown_input", choices=["yes", "no"], default="yes",
-                     help="with --update: whether the SDP estimates the unknown input ((I - K C) G = 0; default yes)")
+        ver.add_argument(
+            f"--{name}",
+            type=_float_range(lo, hi),
+            default=default,
+            help=f"{what}, in [{lo:g}, {hi:g}]; default {default}",
+        )
+    ver.add_argument(
+        "--set",
+        dest="set_kind",
+        choices=["moment", "wasserstein", "kl"],
+        default="moment",
+        help="kind of the SDP's sets: moment (the thetas above, on the state and the noise), "
+        "wasserstein (a Gelbrich ball of --radius on the joint law of (x, y)) or kl (a "
+        "relative-entropy ball of --tolerance on it); default moment",
+    )
+    ver.add_argument(
+        "--radius",
+        type=_float_range(0.0, MAX_THETA),
+        default=0.1,
+        help=f"Wasserstein radius for --set wasserstein, in [0, {MAX_THETA:g}]; default 0.1",
+    )
+    ver.add_argument(
+        "--tolerance",
+        type=_float_range(0.0, MAX_THETA),
+        default=0.05,
+        help=f"KL tolerance (nats, with the Gaussian 1/2) for --set kl, in [0, {MAX_THETA:g}]; default 0.05",
+    )
+    ver.add_argument(
+        "--update",
+        type=_update_spec,
+        default=None,
+        metavar="FILE.py:FUNC",
+        help="verify a user's update function update(x_pred, P_pred, y, m) -> StepOutput | (x, P) "
+        "(drise_opt.verify) from a Python file instead of --method",
+    )
+    ver.add_argument(
+        "--input",
+        dest="unknown_input",
+        choices=["yes", "no"],
+        default="yes",
+        help="with --update: whether the SDP estimates the unknown input ((I - K C) G = 0; default yes)",
+    )
     ver.add_argument("--steps", type=_steps, default=200, help=f"time steps, at most {MAX_STEPS} (default 200)")
     ver.add_argument("--every", type=_steps, default=5, help="check every M-th step (default 5)")
     ver.add_argument("--seed", type=_seed, default=0, help="random seed in [0, 2^63 - 1] (default 0)")
-    ver.add_argument("--out", type=_out_dir, default="drise_verify",
-                     help="output directory (default ./drise_verify)")
+    ver.add_argument("--out", type=_out_dir, default="drise_verify", help="output directory (default ./drise_verify)")
     ver.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return parser
 
@@ -268,16 +361,27 @@ def _verify(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         sets = dict(joint_set=WassersteinSet(args.radius) if args.set_kind == "wasserstein" else KLSet(args.tolerance))
     method = args.method if args.update is None else _load_update(parser, args.update)
     if isinstance(method, str) and args.set_kind != "moment":
-        parser.error(f"argument --set: --method {args.method} is a moment-set closed form; give --update "
-                     f"for another estimator")
+        parser.error(
+            f"argument --set: --method {args.method} is a moment-set closed form; give --update for another estimator"
+        )
     extra = {} if args.update is None else dict(unknown_input=args.unknown_input == "yes")
     out = _check_writable(parser, args.out)
     sc = LinearScenario(steps=args.steps, outlier_prob=0.0)
     system = linear_target(sc)
     _, Y, _ = simulate_linear(sc, np.random.default_rng(args.seed))
     try:
-        v = verify_run(system, X0, P0, Y, method=method,
-                       form=args.form, every=args.every, progress=not args.no_progress, **sets, **extra)
+        v = verify_run(
+            system,
+            X0,
+            P0,
+            Y,
+            method=method,
+            form=args.form,
+            every=args.every,
+            progress=not args.no_progress,
+            **sets,
+            **extra,
+        )
     except (IndefiniteInnovationError, NumericalError, SolverFailure, ParameterRangeError, TypeError) as err:
         print(f"drise-opt verify: {type(err).__name__}: {err}", file=sys.stderr)
         return 1
@@ -285,8 +389,19 @@ def _verify(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     print(v.format())
     _make_dir(parser, args.out)
     with open(out / "verify.csv", "w", newline="") as fh:
-        names = ["k", "gain_err", "gain_rel_err", "cov_rel_err", "minimax", "maxmin", "gap", "closed_worst", "excess",
-                 "bound_slack", "worst_state_is_theta2"]
+        names = [
+            "k",
+            "gain_err",
+            "gain_rel_err",
+            "cov_rel_err",
+            "minimax",
+            "maxmin",
+            "gap",
+            "closed_worst",
+            "excess",
+            "bound_slack",
+            "worst_state_is_theta2",
+        ]
         w = csv.writer(fh)
         w.writerow(names)
         for row in zip(*(getattr(v, n) for n in names), strict=True):
@@ -341,9 +456,17 @@ def _reproduce(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
     if args.with_clipped_input:
         methods += tuple(m for m in EXTRA_METHODS if m not in methods)
     try:
-        cfg = VehicleExperiment(plant=args.plant, steps=args.steps, outlier_prob=args.outliers, methods=methods,
-                                theta2x=args.theta2x, theta2v=args.theta2v, eps=args.eps, radius=args.radius,
-                                tolerance=args.tolerance)
+        cfg = VehicleExperiment(
+            plant=args.plant,
+            steps=args.steps,
+            outlier_prob=args.outliers,
+            methods=methods,
+            theta2x=args.theta2x,
+            theta2v=args.theta2v,
+            eps=args.eps,
+            radius=args.radius,
+            tolerance=args.tolerance,
+        )
     except ParameterRangeError as err:
         parser.error(f"reproduce: {err}")
     if args.paper_input and args.d_amplitude is not None:
@@ -395,8 +518,18 @@ def _sweep(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     except SweepConfigError as err:
         parser.error(f"sweep: {err}")
     out = Path(cfg.out)
-    res = sweep(cfg.experiment, cfg.grid, runs=cfg.runs, seed=cfg.seed, base=cfg.base, n_jobs=cfg.n_jobs,
-                scheduler=cfg.scheduler, store=cfg.store, chunk_runs=cfg.chunk_runs, progress=not args.no_progress)
+    res = sweep(
+        cfg.experiment,
+        cfg.grid,
+        runs=cfg.runs,
+        seed=cfg.seed,
+        base=cfg.base,
+        n_jobs=cfg.n_jobs,
+        scheduler=cfg.scheduler,
+        store=cfg.store,
+        chunk_runs=cfg.chunk_runs,
+        progress=not args.no_progress,
+    )
     out.mkdir(parents=True, exist_ok=True)
     res.runs.to_csv(out / "runs.csv", index=False)
     summary = res.summary()

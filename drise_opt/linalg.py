@@ -159,7 +159,7 @@ class PSDFactor(NamedTuple):
                 f"range_whitener() is for a single matrix (U of shape (l, l)), got U of shape {self.U.shape}; "
                 "use whitener() on a stack"
             )
-        return self.whitener()[self.U.shape[0] - int(self.rank):]
+        return self.whitener()[self.U.shape[0] - int(self.rank) :]
 
 
 def psd_factor(
@@ -217,8 +217,7 @@ def psd_factor(
         keep = lam > (rank_rtol * scale)[..., None]
     rank = np.count_nonzero(keep, axis=-1)
     if S.ndim == 2:
-        return PSDFactor(lam, U, keep, int(rank), float(min_eig),
-                         None if min_eig_unit is None else float(min_eig_unit))
+        return PSDFactor(lam, U, keep, int(rank), float(min_eig), None if min_eig_unit is None else float(min_eig_unit))
     return PSDFactor(lam, U, keep, rank, min_eig, min_eig_unit)
 
 
@@ -540,6 +539,8 @@ def input_rank_message(sv: np.ndarray, tol: float, p: int, where: str) -> str:
     """
     sv = np.asarray(sv, dtype=float)
     rank = int(np.count_nonzero(sv > tol))
-    return (f"rank(C_k G_(k-1)) must equal p = {p} (Assumption 2), got rank {rank} at {where} (singular values "
-            f"of C G in unit rows of C and unit columns of G: {np.array2string(sv, precision=3)}, threshold "
-            f"{float(tol):.3g}: G is (nearly) in the kernel of C, or its columns are (nearly) dependent there)")
+    return (
+        f"rank(C_k G_(k-1)) must equal p = {p} (Assumption 2), got rank {rank} at {where} (singular values "
+        f"of C G in unit rows of C and unit columns of G: {np.array2string(sv, precision=3)}, threshold "
+        f"{float(tol):.3g}: G is (nearly) in the kernel of C, or its columns are (nearly) dependent there)"
+    )

@@ -154,8 +154,13 @@ def plot_trajectories(
 
 
 #: Line styles that keep methods apart where their curves coincide (e.g. DRISE and ISE).
-_STYLES = ({"ls": "-", "lw": 1.6}, {"ls": "--", "lw": 1.3}, {"ls": ":", "lw": 1.8}, {"ls": "-.", "lw": 1.2},
-           {"ls": (0, (5, 1, 1, 1, 1, 1)), "lw": 1.0})
+_STYLES = (
+    {"ls": "-", "lw": 1.6},
+    {"ls": "--", "lw": 1.3},
+    {"ls": ":", "lw": 1.8},
+    {"ls": "-.", "lw": 1.2},
+    {"ls": (0, (5, 1, 1, 1, 1, 1)), "lw": 1.0},
+)
 
 
 def plot_error_envelopes(
@@ -190,8 +195,10 @@ def plot_error_envelopes(
 
     if window > 1:
         ker = np.ones(int(window)) / int(window)
-        norms = {m: np.sqrt(np.apply_along_axis(lambda r: np.convolve(r * r, ker, mode="same"), 1, np.asarray(a)))
-                 for m, a in norms.items()}
+        norms = {
+            m: np.sqrt(np.apply_along_axis(lambda r: np.convolve(r * r, ker, mode="same"), 1, np.asarray(a)))
+            for m, a in norms.items()
+        }
 
     panels = 1 + (reference is not None)
     fig, axes = _axes_grid(panels, height=2.8, width=7.5)
@@ -203,13 +210,20 @@ def plot_error_envelopes(
             color = f"C{i % 10}"
             med = np.nanmedian(a, axis=0)
             axes[0].plot(t, med, label=f"{name} (median)", color=color, **st)
-            axes[0].fill_between(t, np.nanpercentile(a, lo, axis=0), np.nanpercentile(a, hi, axis=0),
-                                 color=color, alpha=0.12, lw=0)
+            axes[0].fill_between(
+                t, np.nanpercentile(a, lo, axis=0), np.nanpercentile(a, hi, axis=0), color=color, alpha=0.12, lw=0
+            )
             if reference is not None and name != reference:
                 diff = a - norms[reference]
                 axes[1].plot(t, np.nanmedian(diff, axis=0), label=f"{name} - {reference}", color=color, **st)
-                axes[1].fill_between(t, np.nanpercentile(diff, lo, axis=0), np.nanpercentile(diff, hi, axis=0),
-                                     color=color, alpha=0.12, lw=0)
+                axes[1].fill_between(
+                    t,
+                    np.nanpercentile(diff, lo, axis=0),
+                    np.nanpercentile(diff, hi, axis=0),
+                    color=color,
+                    alpha=0.12,
+                    lw=0,
+                )
     axes[0].set_ylabel(ylabel)
     if logy:
         axes[0].set_yscale("log")

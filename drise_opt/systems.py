@@ -29,7 +29,6 @@ __all__ = ["LTVSystem", "Horizon", "MatrixSpec"]
 MatrixSpec = np.ndarray | Sequence[Any] | Callable[[int], Any]
 
 
-
 class Horizon(NamedTuple):
     """Matrices of steps ``k = k0 + 1, ..., k0 + N`` stacked along a leading axis of length N.
 
@@ -79,8 +78,7 @@ class _Matrix:
                 )
         else:
             raise DimensionError(
-                f"{name} must be an array, a sequence of arrays or a callable k -> array, "
-                f"got {type(spec).__name__}"
+                f"{name} must be an array, a sequence of arrays or a callable k -> array, got {type(spec).__name__}"
             )
 
     def shape_at(self, k: int) -> tuple[int, ...]:
@@ -106,15 +104,11 @@ class _Matrix:
             assert self.fn is not None  # kind == "callable"
             M = np.asarray(self.fn(int(k)), dtype=float)
             if M.ndim != 2:
-                raise DimensionError(
-                    f"{self.name}(k) must return a 2-D matrix, got shape {M.shape} at time step {k}"
-                )
+                raise DimensionError(f"{self.name}(k) must return a 2-D matrix, got shape {M.shape} at time step {k}")
             if shape0 is None:
                 shape0 = M.shape
             elif M.shape != shape0:
-                raise DimensionError(
-                    f"{self.name} at time step {k} must have shape {shape0}, got {M.shape}"
-                )
+                raise DimensionError(f"{self.name} at time step {k} must have shape {shape0}, got {M.shape}")
             mats.append(M)
         if not mats:
             return np.zeros((0, 0, 0))
@@ -309,8 +303,10 @@ class LTVSystem:
         else:
             discrete = False
         if not discrete:
-            kind = "has no timebase (dt = None)" if dt is None else (
-                "is continuous-time (dt = 0)" if dt == 0 else f"has an invalid sampling time dt = {dt!r}"
+            kind = (
+                "has no timebase (dt = None)"
+                if dt is None
+                else ("is continuous-time (dt = 0)" if dt == 0 else f"has an invalid sampling time dt = {dt!r}")
             )
             raise ParameterRangeError(
                 f"sys {kind}: LTVSystem is discrete-time; discretise it first with a sampling "
@@ -419,11 +415,7 @@ class LTVSystem:
 
 def _is_state_space(spec: object) -> bool:
     """True for a state-space model object (python-control's StateSpace is callable)."""
-    return (
-        callable(spec)
-        and not isinstance(spec, np.ndarray)
-        and all(hasattr(spec, a) for a in ("A", "B", "C"))
-    )
+    return callable(spec) and not isinstance(spec, np.ndarray) and all(hasattr(spec, a) for a in ("A", "B", "C"))
 
 
 def _is_broadcast(stack: np.ndarray) -> bool:

@@ -78,17 +78,13 @@ def _xP(out: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     elif isinstance(out, tuple) and len(out) == 2:
         x, P = out
     else:
-        raise TypeError(
-            f"an update function must return a StepOutput or a pair (x, P), got {type(out).__name__}"
-        )
+        raise TypeError(f"an update function must return a StepOutput or a pair (x, P), got {type(out).__name__}")
     x = np.asarray(x, dtype=float).reshape(-1, n)
     P = np.asarray(P, dtype=float).reshape(-1, n, n)
     return x, P
 
 
-def update_gain(
-    update: UpdateFunction, P_pred: np.ndarray, m: StepMatrices
-) -> tuple[np.ndarray, np.ndarray]:
+def update_gain(update: UpdateFunction, P_pred: np.ndarray, m: StepMatrices) -> tuple[np.ndarray, np.ndarray]:
     """Gain ``K`` (n, l) and covariance ``P`` (n, n) of an affine update, read off by linearity.
 
     With ``x^- = 0`` the output for ``y = e_j`` is column ``j`` of the gain (one call per column,
@@ -130,8 +126,7 @@ def closed_form_update(
     """
     n, l = P_pred.shape[0], C.shape[0]
     opts: dict[str, Any] = dict(theta2x=state_set.theta2, theta2v=noise_set.theta2)
-    m = StepMatrices(A=np.eye(n)[None], Q=np.zeros((1, n, n)), C=C[None], R=R[None],
-                     G=None if G is None else G[None])
+    m = StepMatrices(A=np.eye(n)[None], Q=np.zeros((1, n, n)), C=C[None], R=R[None], G=None if G is None else G[None])
     # one batched call: trial j sees x^- = 0 and y = e_j, so its output is column j of the gain
     if method == "dre":
         out = dre_update(np.zeros((l, n)), P_pred[None], np.eye(l), m, **opts)
@@ -206,13 +201,16 @@ def check_step(
         K_c, P_c = estimate
     elif isinstance(method, str):
         if not (is_moment_set(state_set) and is_moment_set(noise_set)):
-            raise AmbiguitySetError(f"method={method!r} has closed forms for moment sets only; pass an Estimator "
-                                    f"for {type(state_set).__name__} / {type(noise_set).__name__}")
+            raise AmbiguitySetError(
+                f"method={method!r} has closed forms for moment sets only; pass an Estimator "
+                f"for {type(state_set).__name__} / {type(noise_set).__name__}"
+            )
         K_c, P_c = closed_form_update(method, P_pred, C, R, G, state_set, noise_set, form)
     else:
         n = P_pred.shape[0]
-        m = StepMatrices(A=np.eye(n)[None], Q=np.zeros((1, n, n)), C=C[None], R=R[None],
-                         G=None if G is None else G[None])
+        m = StepMatrices(
+            A=np.eye(n)[None], Q=np.zeros((1, n, n)), C=C[None], R=R[None], G=None if G is None else G[None]
+        )
         K_c, P_c = update_gain(method, P_pred, m)
     Gs = G if problem.p else None  # the SDP has G iff it was built for an input estimate
     if joint_set is not None:
@@ -266,8 +264,9 @@ class Verification:
     joint_set: AmbiguitySet | None = None
 
     @classmethod
-    def from_checks(cls, method, state_set, noise_set, form, checks: list[StepCheck],
-                    joint_set: AmbiguitySet | None = None) -> Verification:
+    def from_checks(
+        cls, method, state_set, noise_set, form, checks: list[StepCheck], joint_set: AmbiguitySet | None = None
+    ) -> Verification:
         cols = {f.name: np.array([getattr(c, f.name) for c in checks]) for f in fields(StepCheck)}
         return cls(method, state_set, noise_set, form, **cols, joint_set=joint_set)
 
@@ -324,16 +323,27 @@ class Verification:
             return []
         s = self.summary()
         found = []
-        for key, what in (("max_gain_rel_err", "gain differs from the min-max gain"),
-                          ("max_cov_rel_err", "covariance differs from the worst-case posterior"),
-                          ("max_rel_excess", "gain is sub-optimal (J(K_est) above the min-max value)")):
+        for key, what in (
+            ("max_gain_rel_err", "gain differs from the min-max gain"),
+            ("max_cov_rel_err", "covariance differs from the worst-case posterior"),
+            ("max_rel_excess", "gain is sub-optimal (J(K_est) above the min-max value)"),
+        ):
             if not s[key] <= rtol:
-                i = int(np.argmax({"max_gain_rel_err": self.gain_rel_err, "max_cov_rel_err": self.cov_rel_err,
-                                   "max_rel_excess": self.excess / self.minimax}[key]))
+                i = int(
+                    np.argmax(
+                        {
+                            "max_gain_rel_err": self.gain_rel_err,
+                            "max_cov_rel_err": self.cov_rel_err,
+                            "max_rel_excess": self.excess / self.minimax,
+                        }[key]
+                    )
+                )
                 found.append(f"{what}: {key} = {s[key]:.3e} > {rtol:g} (first worst at k = {int(self.k[i])})")
         if not s["min_rel_bound_slack"] >= -rtol:
-            found.append(f"covariance understates its worst case: min_rel_bound_slack = "
-                         f"{s['min_rel_bound_slack']:.3e} < -{rtol:g}")
+            found.append(
+                f"covariance understates its worst case: min_rel_bound_slack = "
+                f"{s['min_rel_bound_slack']:.3e} < -{rtol:g}"
+            )
         return found
 
     @property
@@ -468,15 +478,15 @@ def verify_run(
         is the min-max solution along the run.
     """
     if isinstance(method, str) and method not in METHODS:
-        raise ParameterRangeError(f"method must be one of {METHODS}, an Estimator instance or an update "
-                                  f"function, got {method!r}")
+        raise ParameterRangeError(
+            f"method must be one of {METHODS}, an Estimator instance or an update function, got {method!r}"
+        )
     every = positive_int("every", every)
     if method == "drise" and not system.has_unknown_input:
         raise DimensionError("method='drise' needs a system with an unknown input G")
     if np.ndim(Y) != 2 or np.shape(Y)[0] == 0:
         raise DimensionError(
-            f"Y must be a 2-D array of shape (N, l) with N >= 1 measurements to verify, "
-            f"got shape {np.shape(Y)}"
+            f"Y must be a 2-D array of shape (N, l) with N >= 1 measurements to verify, got shape {np.shape(Y)}"
         )
     for name, s in (("state_set", state_set), ("noise_set", noise_set)):
         check_set(name, s)
@@ -491,15 +501,23 @@ def verify_run(
         raise DimensionError("unknown_input=True needs a system with an unknown input G")
     Y = np.asarray(Y, dtype=float)
     if Y.shape[1] != system.l or not np.all(np.isfinite(Y)):
-        raise DimensionError(f"Y must have shape (N, {system.l}) without NaN or inf here, got shape {Y.shape}"
-                             + ("" if Y.shape[1] != system.l else " with non-finite entries"))
+        raise DimensionError(
+            f"Y must have shape (N, {system.l}) without NaN or inf here, got shape {Y.shape}"
+            + ("" if Y.shape[1] != system.l else " with non-finite entries")
+        )
     N, n = Y.shape[0], system.n
     if system.has_known_input and U is None:
         raise DimensionError(f"U of shape ({N}, {system.m}) is required: the system has B")
     H = system.horizon(0, N)
     p = system.p if unknown_input else 0
-    problem = MinimaxProblem(n, system.l, p, state_set if joint_set is None else MomentSet(),
-                             noise_set if joint_set is None else MomentSet(), joint_set=joint_set)
+    problem = MinimaxProblem(
+        n,
+        system.l,
+        p,
+        state_set if joint_set is None else MomentSet(),
+        noise_set if joint_set is None else MomentSet(),
+        joint_set=joint_set,
+    )
     steps = range(N)
     if progress:
         from tqdm.auto import tqdm
@@ -509,8 +527,14 @@ def verify_run(
     checks = []
     for i in steps:
         G = None if H.G is None else H.G[i]
-        m = StepMatrices(A=H.A[i][None], Q=H.Q[i][None], C=H.C[i][None], R=H.R[i][None],
-                         B=None if H.B is None else H.B[i][None], G=None if G is None else G[None])
+        m = StepMatrices(
+            A=H.A[i][None],
+            Q=H.Q[i][None],
+            C=H.C[i][None],
+            R=H.R[i][None],
+            B=None if H.B is None else H.B[i][None],
+            G=None if G is None else G[None],
+        )
         u = None if U is None else np.asarray(U, dtype=float)[i][None]
         x_pred, P_pred = predict(x, P, m, u)
         x_new, P_new = _xP(update(x_pred, P_pred, Y[i][None], m), n)
@@ -524,8 +548,22 @@ def verify_run(
                     f"(x differs from x^- + K (y - C x^-) by {np.abs(x_new[0] - affine).max():.3g}); "
                     "verify an estimator without clipping (eps = 0)"
                 )
-            checks.append(check_step(problem, name, P_pred[0], H.C[i], H.R[i], G if p else None, state_set,
-                                     noise_set, form, k=i + 1, joint_set=joint_set, estimate=(K, Pk)))
+            checks.append(
+                check_step(
+                    problem,
+                    name,
+                    P_pred[0],
+                    H.C[i],
+                    H.R[i],
+                    G if p else None,
+                    state_set,
+                    noise_set,
+                    form,
+                    k=i + 1,
+                    joint_set=joint_set,
+                    estimate=(K, Pk),
+                )
+            )
         x, P = x_new, P_new
     return Verification.from_checks(name, state_set, noise_set, form, checks, joint_set=joint_set)
 

@@ -105,9 +105,9 @@ def verdicts(cells):
     pg = cells[cells.method == "PG-ISE"].copy()
     pg["amplitude"] = pg["d_amplitude"].map(lambda a: f"{a[0]:g}, {a[1]:g}")
     pg["outliers"] = [("none" if p == 0 else f"{100 * p:g} % x {s:g}") for p, s in zip(pg.outlier_prob,
-                                                                                      pg.outlier_size)]
+                                                                                      pg.outlier_size, strict=True)]
     pg["verdict"] = [("best" if b else "within 5 %" if w else f"{r:.2f}x {best}")
-                     for b, w, r, best in zip(pg.is_best, pg.within5, pg.ratio, pg.best)]
+                     for b, w, r, best in zip(pg.is_best, pg.within5, pg.ratio, pg.best, strict=True)]
     return pg.pivot(index="amplitude", columns="outliers", values="verdict")
 
 

@@ -36,7 +36,9 @@ def test_bad_options_exit_2_with_a_message(argv, needle, capsys):
 def test_python_dash_m_entry_point():
     r = subprocess.run(
         [sys.executable, "-m", "drise_opt", "demo", "--runs", "1", "--steps", "20", "--no-progress"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert r.returncode == 0, r.stderr
     assert "DRISE" in r.stdout

@@ -43,8 +43,12 @@ def numpydoc_sections(doc: str | None) -> dict[str, list[str]]:
     i = 0
     while i < len(lines):
         title = lines[i]
-        if (i + 1 < len(lines) and title.strip() and not title[0].isspace()
-                and re.fullmatch(r"-{3,}", lines[i + 1].strip())):
+        if (
+            i + 1 < len(lines)
+            and title.strip()
+            and not title[0].isspace()
+            and re.fullmatch(r"-{3,}", lines[i + 1].strip())
+        ):
             current = title.strip()
             out.setdefault(current, [])
             i += 2
@@ -176,8 +180,12 @@ def test_the_parser_reads_numpydoc_parameters():
 
 def test_the_walk_sees_the_public_api():
     names = public_callables()
-    for qual in ("drise_opt.filters.estimators.DRISE", "drise_opt.systems.LTVSystem",
-                 "drise_opt.sdp.problem.solve_minimax", "drise_opt.experiments.sweep.sweep"):
+    for qual in (
+        "drise_opt.filters.estimators.DRISE",
+        "drise_opt.systems.LTVSystem",
+        "drise_opt.sdp.problem.solve_minimax",
+        "drise_opt.experiments.sweep.sweep",
+    ):
         assert any(q == qual for q in names), qual
     assert len(names) > 100
 
@@ -201,7 +209,8 @@ def test_parameters_sections_name_only_parameters():
     )
 
 
-@pytest.mark.parametrize("qual", ["drise_opt.filters.result.EstimationResult.save(estimator)",
-                                  "drise_opt.systems.LTVSystem(A)"])
+@pytest.mark.parametrize(
+    "qual", ["drise_opt.filters.result.EstimationResult.save(estimator)", "drise_opt.systems.LTVSystem(A)"]
+)
 def test_documented_examples_are_not_reported(qual):
     assert qual not in undocumented()

@@ -12,9 +12,28 @@ import drise_opt as do
 from drise_opt.errors import DriseError
 from tests.helpers import systems
 
-MUTATIONS = ["none", "scale", "nan_Q", "asym_P0", "neg_P0", "inf_Y", "complex_Y", "theta_low", "theta_huge",
-             "eps_one", "bad_x0", "zero_R", "zero_G", "str_option", "missing_all", "tiny_units",
-             "G_in_ker_C", "G_ill_conditioned", "kl_huge", "spread_units"]
+MUTATIONS = [
+    "none",
+    "scale",
+    "nan_Q",
+    "asym_P0",
+    "neg_P0",
+    "inf_Y",
+    "complex_Y",
+    "theta_low",
+    "theta_huge",
+    "eps_one",
+    "bad_x0",
+    "zero_R",
+    "zero_G",
+    "str_option",
+    "missing_all",
+    "tiny_units",
+    "G_in_ker_C",
+    "G_ill_conditioned",
+    "kl_huge",
+    "spread_units",
+]
 FILTERS = ["KF", "ISE", "DRE", "DRISE", "DRISE-consistent-range", "DRISE-cholesky", "KL"]
 
 
@@ -36,8 +55,12 @@ def _make(kind, system, x0, P0, theta, eps, kl=0.05):
 
 
 # deterministic (a fixed example sequence, no example database) and bounded: 60 examples, about 10-20 s
-@settings(max_examples=int(__import__("os").environ.get("FUZZ_EXAMPLES", "60")), derandomize=True, database=None,
-          deadline=None)
+@settings(
+    max_examples=int(__import__("os").environ.get("FUZZ_EXAMPLES", "60")),
+    derandomize=True,
+    database=None,
+    deadline=None,
+)
 @given(systems(), st.sampled_from(MUTATIONS), st.sampled_from(FILTERS), st.floats(-8, 8), st.integers(0, 2**31))
 def test_every_outcome_is_typed_or_finite_psd(sys_seed, mutation, kind, log_scale, seed):
     system, sseed = sys_seed
@@ -53,7 +76,7 @@ def test_every_outcome_is_typed_or_finite_psd(sys_seed, mutation, kind, log_scal
     Y = rng.standard_normal((25, l))
     U = rng.standard_normal((25, m)) if m else None
     theta, eps, opt, kl = 1.1, 0.05, {}, 0.05
-    s = 10.0 ** log_scale
+    s = 10.0**log_scale
     if mutation == "scale":
         mats["Q"], mats["R"], P0, Y = s * mats["Q"], s * mats["R"], s * P0, np.sqrt(s) * Y
     elif mutation == "nan_Q":

@@ -17,8 +17,13 @@ class StandIn:
     """A tiny stand-in for control.StateSpace: the attributes, and callable like it."""
 
     def __init__(self, A, B, C, D, dt):
-        self.A, self.B, self.C, self.D, self.dt = (np.asarray(A, float), np.asarray(B, float),
-                                                   np.asarray(C, float), np.asarray(D, float), dt)
+        self.A, self.B, self.C, self.D, self.dt = (
+            np.asarray(A, float),
+            np.asarray(B, float),
+            np.asarray(C, float),
+            np.asarray(D, float),
+            dt,
+        )
 
     def __call__(self, s):  # python-control evaluates the transfer function here
         n = self.A.shape[0]
@@ -49,9 +54,16 @@ def test_from_statespace_with_unknown_input_and_no_known_input():
     assert (sys.m, sys.p) == (0, 1) and not sys.has_known_input
 
 
-@pytest.mark.parametrize("dt,what", [(0, "is continuous-time"), (0.0, "is continuous-time"),
-                                     (False, "is continuous-time"), (None, "has no timebase"),
-                                     (-0.1, "invalid sampling time")])
+@pytest.mark.parametrize(
+    "dt,what",
+    [
+        (0, "is continuous-time"),
+        (0.0, "is continuous-time"),
+        (False, "is continuous-time"),
+        (None, "has no timebase"),
+        (-0.1, "invalid sampling time"),
+    ],
+)
 def test_continuous_time_is_refused_with_a_hint_to_discretise(dt, what):
     with pytest.raises(ParameterRangeError, match=what) as ei:
         LTVSystem.from_statespace(StandIn(A, B, C, [[0.0]], dt), Q=Q, R=R)

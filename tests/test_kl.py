@@ -44,9 +44,13 @@ def kl_explicit(V, P):
 # ------------------------------------------------------------------ the set
 @pytest.mark.parametrize(
     "bad,msg",
-    [(-1e-3, "tolerance must satisfy tolerance >= 0, got -0.001"), (math.nan, "tolerance must be a real number"),
-     (math.inf, "tolerance must be finite"), (False, "tolerance must be a real number"),
-     (None, "tolerance must be a real number")],
+    [
+        (-1e-3, "tolerance must satisfy tolerance >= 0, got -0.001"),
+        (math.nan, "tolerance must be a real number"),
+        (math.inf, "tolerance must be finite"),
+        (False, "tolerance must be a real number"),
+        (None, "tolerance must be a real number"),
+    ],
 )
 def test_set_rejects_bad_tolerance(bad, msg):
     with pytest.raises(ParameterRangeError, match=msg):
@@ -200,8 +204,14 @@ def test_covariances_dominate_the_kalman_filter_in_loewner_order():
 def test_traces_exceed_the_kalman_filter_and_grow_with_the_tolerance():
     """Along a run this is observed, not proved: P -> V(P, c) is not Loewner-monotone in P (theta falls
     as P grows), and with c = 5 we found a counterexample at step 2 (note K3)."""
-    assert_traces_grow(lambda s, x0, P0, c: KLRobustKalmanFilter(s, x0, P0, tolerance=c),
-                       [0.0, 1e-3, 1e-2, 0.1, 1.0], [(2, 1), (3, 2), (4, 4)], steps=80, seed0=30, what="tolerance")
+    assert_traces_grow(
+        lambda s, x0, P0, c: KLRobustKalmanFilter(s, x0, P0, tolerance=c),
+        [0.0, 1e-3, 1e-2, 0.1, 1.0],
+        [(2, 1), (3, 2), (4, 4)],
+        steps=80,
+        seed0=30,
+        what="tolerance",
+    )
 
 
 def test_covariance_stays_symmetric_psd_over_3000_steps():
@@ -317,12 +327,13 @@ def test_without_measurements_the_overflow_is_a_numerical_error_naming_the_step(
     with pytest.raises(NumericalError, match=r"at time step k = \d+: the least-favourable covariance .* overflowed"):
         KLRobustKalmanFilter(s, np.zeros(2), np.eye(2), tolerance=0.1).run(np.full((3000, 1), np.nan))
     res = KLRobustKalmanFilter(s, np.zeros(2), np.eye(2), tolerance=np.array([0.1, 0.0])).run(
-        np.full((3000, 1), np.nan))
+        np.full((3000, 1), np.nan)
+    )
     assert res.failed_step[0] > 100 and res.failed_step[1] == -1
     assert "tolerance c = 0.1" in res.failure[0] and "without enough measurements" in res.failure[0]
     assert np.all(np.isfinite(res.trial(1).P))
     step = res.failed_step[0]
-    assert np.all(np.isfinite(res.P[0, : step - 1])) and np.all(np.isnan(res.P[0, step - 1:]))
+    assert np.all(np.isfinite(res.P[0, : step - 1])) and np.all(np.isnan(res.P[0, step - 1 :]))
 
 
 def test_kl_drise_with_a_tolerance_too_large_names_it_and_the_step():

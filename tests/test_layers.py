@@ -88,7 +88,7 @@ def _cycles(root: Path) -> list[list[str]]:
         state[u] = 1
         for v in sorted(g.get(u, set()) & packages):
             if state.get(v) == 1:
-                out.append(stack[stack.index(v):] + [v])
+                out.append(stack[stack.index(v) :] + [v])
             elif v not in state:
                 visit(v, stack + [v])
         state[u] = 2

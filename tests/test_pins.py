@@ -66,7 +66,7 @@ def test_min_versions_script_exists_and_is_not_part_of_ci_run():
     script = ROOT / ".ci" / "min-versions"
     assert script.is_file() and os.access(script, os.X_OK)
     text = script.read_text()
-    assert "-c " in text and 'pip install' in text and "pytest" in text
+    assert "-c " in text and "pip install" in text and "pytest" in text
     assert "min-versions" not in re.sub(r"#.*", "", (ROOT / ".ci" / "run").read_text())
 
 

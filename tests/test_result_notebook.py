@@ -23,8 +23,13 @@ def scenario():
 @pytest.fixture(scope="module")
 def drise_run(scenario):
     system, Y = scenario
-    est = DRISE(system, np.zeros(system.n), np.eye(system.n), state_set=MomentSet(theta2=1.05),
-                contamination=Contamination(eps=0.05))
+    est = DRISE(
+        system,
+        np.zeros(system.n),
+        np.eye(system.n),
+        state_set=MomentSet(theta2=1.05),
+        contamination=Contamination(eps=0.05),
+    )
     return est, est.run(Y)
 
 
@@ -32,8 +37,13 @@ def drise_run(scenario):
 def batched_run(scenario):
     """Two trials, the second fails at step 1 (paper form with theta2^x < theta2^v)."""
     system, Y = scenario
-    est = DRISE(system, np.zeros(system.n), np.eye(system.n), noise_set=MomentSet(theta2=np.array([1.0, 1.3])),
-                contamination=Contamination(eps=0.05))
+    est = DRISE(
+        system,
+        np.zeros(system.n),
+        np.eye(system.n),
+        noise_set=MomentSet(theta2=np.array([1.0, 1.3])),
+        contamination=Contamination(eps=0.05),
+    )
     return est, est.run(Y[:30], on_failure="record")
 
 

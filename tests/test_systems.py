@@ -39,8 +39,11 @@ def test_dimensions_are_inferred():
         (dict(Q=np.diag([1.0, -0.5])), NotPSDError, "Q must be positive semidefinite, got smallest eigenvalue -0.5"),
         (dict(R=np.diag([1.0, 0.0])), NotPositiveDefiniteError, "R must be positive definite"),
         (dict(A=np.array([[np.nan, 0], [0, 1]])), DimensionError, "A contains NaN"),
-        (dict(G=np.array([[0.0], [1.0]]), C=np.array([[1.0, 0.0], [0.0, 0.0]]), R=I2), RankConditionError,
-         r"rank\(C_k G_\(k-1\)\) must equal p = 1 \(Assumption 2\), got rank 0 at time step k = 1"),
+        (
+            dict(G=np.array([[0.0], [1.0]]), C=np.array([[1.0, 0.0], [0.0, 0.0]]), R=I2),
+            RankConditionError,
+            r"rank\(C_k G_\(k-1\)\) must equal p = 1 \(Assumption 2\), got rank 0 at time step k = 1",
+        ),
         (dict(G=np.eye(3)[:2], C=I2), RankConditionError, "p <= l"),
         (dict(A="eye"), DimensionError, "A must be an array"),
     ],
@@ -62,7 +65,11 @@ def test_time_varying_errors_name_the_time_step():
     s = LTVSystem(**base(R=[I2, I2, -I2]))
     with pytest.raises(NotPositiveDefiniteError, match=r"R .time step 2."):
         s.horizon(0, 2)
-    s = LTVSystem(**base(C=lambda k: I2 if k < 3 else np.ones((3, 2)), ))
+    s = LTVSystem(
+        **base(
+            C=lambda k: I2 if k < 3 else np.ones((3, 2)),
+        )
+    )
     with pytest.raises(DimensionError, match="C at time step 3 must have shape"):
         s.horizon(0, 4)
     G = lambda k: np.array([[1.0], [0.0]]) if k != 4 else np.array([[0.0], [1.0]])  # noqa: E731

@@ -29,10 +29,14 @@ CHECKED = [
 @pytest.mark.parametrize("module", CHECKED)
 def test_no_plain_builtin_exception_is_raised(module):
     tree = ast.parse((PKG / module).read_text())
-    plain = [node.lineno for node in ast.walk(tree)
-             if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call)
-             and isinstance(node.exc.func, ast.Name) and node.exc.func.id in ("ValueError", "TypeError", "KeyError",
-                                                                               "IndexError", "RuntimeError")]
+    plain = [
+        node.lineno
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Raise)
+        and isinstance(node.exc, ast.Call)
+        and isinstance(node.exc.func, ast.Name)
+        and node.exc.func.id in ("ValueError", "TypeError", "KeyError", "IndexError", "RuntimeError")
+    ]
     assert plain == [], f"{module} raises a plain builtin exception at lines {plain}"
 
 
@@ -54,8 +58,9 @@ def test_bad_substeps_is_a_parameter_range_error(substeps):
 
 def test_a_non_state_space_object_is_an_argument_type_error():
     with pytest.raises(ArgumentTypeError, match=r"sys must be a state-space model .* has no D, dt") as e:
-        drise_opt.LTVSystem.from_statespace(SimpleNamespace(A=np.eye(1), B=np.eye(1), C=np.eye(1)), Q=np.eye(1),
-                                            R=np.eye(1))
+        drise_opt.LTVSystem.from_statespace(
+            SimpleNamespace(A=np.eye(1), B=np.eye(1), C=np.eye(1)), Q=np.eye(1), R=np.eye(1)
+        )
     assert isinstance(e.value, TypeError) and isinstance(e.value, DriseError)
 
 

@@ -113,13 +113,16 @@ def test_verify_command(tmp_path, capsys):
     assert len((out / "verify.csv").read_text().splitlines()) == 1 + 4
 
 
-@pytest.mark.parametrize("argv,needle", [
-    (["verify", "--theta1x", "1.5"], "argument --theta1x: expected a number in [0, 1]"),
-    (["verify", "--theta2v", "0.5"], "argument --theta2v: expected a number in [1, 100]"),
-    (["verify", "--method", "kf"], "invalid choice"),
-    (["verify", "--every", "0"], "positive integer"),
-    (["verify", "--theta3x", "nan"], "argument --theta3x: expected a number in [0, 100], got 'nan'"),
-])
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["verify", "--theta1x", "1.5"], "argument --theta1x: expected a number in [0, 1]"),
+        (["verify", "--theta2v", "0.5"], "argument --theta2v: expected a number in [1, 100]"),
+        (["verify", "--method", "kf"], "invalid choice"),
+        (["verify", "--every", "0"], "positive integer"),
+        (["verify", "--theta3x", "nan"], "argument --theta3x: expected a number in [0, 100], got 'nan'"),
+    ],
+)
 def test_verify_bad_options_exit_2(argv, needle, capsys, tmp_path):
     with pytest.raises(SystemExit) as ei:
         main(argv + ["--out", str(tmp_path)])

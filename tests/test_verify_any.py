@@ -65,8 +65,7 @@ def _system(seed=0, G=False):
 
 def test_a_user_update_with_a_user_set_is_min_max():
     sys, Y = _system(0)
-    v = verify_run(sys, np.zeros(3), np.eye(3), Y, method=inflated_kalman(1.3), state_set=TraceCapped(1.3),
-                   every=3)
+    v = verify_run(sys, np.zeros(3), np.eye(3), Y, method=inflated_kalman(1.3), state_set=TraceCapped(1.3), every=3)
     s = v.summary()
     assert s["steps_checked"] == 4 and v.method == "update"
     assert s["max_gain_rel_err"] < 1e-5 and s["max_cov_rel_err"] < 1e-5, s
@@ -77,8 +76,15 @@ def test_a_user_update_with_a_user_set_is_min_max():
 
 def test_a_wrong_gain_is_flagged():
     sys, Y = _system(0)
-    v = verify_run(sys, np.zeros(3), np.eye(3), Y, method=inflated_kalman(1.3, gain_factor=1.05),
-                   state_set=TraceCapped(1.3), every=3)
+    v = verify_run(
+        sys,
+        np.zeros(3),
+        np.eye(3),
+        Y,
+        method=inflated_kalman(1.3, gain_factor=1.05),
+        state_set=TraceCapped(1.3),
+        every=3,
+    )
     assert not v.ok
     text = " ".join(v.failures())
     assert "gain differs" in text and "sub-optimal" in text
@@ -90,20 +96,32 @@ def test_a_closed_form_is_refuted_for_a_set_it_was_not_derived_for():
     """With a binding trace cap the least-favourable prior is not 1.3 P^-: DRE's gain is not min-max."""
     sys, Y = _system(1)
     tight = TraceCapped(a=1.3, b=1.05)
-    v = verify_run(sys, np.zeros(3), np.eye(3), Y, method=DRE(sys, np.zeros(3), np.eye(3), MomentSet(theta2=1.3)),
-                   state_set=tight, every=4)
+    v = verify_run(
+        sys,
+        np.zeros(3),
+        np.eye(3),
+        Y,
+        method=DRE(sys, np.zeros(3), np.eye(3), MomentSet(theta2=1.3)),
+        state_set=tight,
+        every=4,
+    )
     assert v.method == "DRE"
     assert v.summary()["max_gain_rel_err"] > 1e-3
     assert np.all(v.excess >= -1e-7 * v.minimax)  # J(K_DRE) >= min-max: certified sub-optimality
     assert not v.ok
 
 
-@pytest.mark.parametrize("make,sets", [
-    (lambda s: KalmanFilter(s, np.zeros(3), np.eye(3)), {}),
-    (lambda s: WassersteinKalmanFilter(s, np.zeros(3), np.eye(3), 0.3), {"joint_set": WassersteinSet(0.3)}),
-    (lambda s: DRE(s, np.zeros(3), np.eye(3), MomentSet(theta2=1.2), MomentSet(theta2=1.1)),
-     {"state_set": MomentSet(theta2=1.2), "noise_set": MomentSet(theta2=1.1)}),
-])
+@pytest.mark.parametrize(
+    "make,sets",
+    [
+        (lambda s: KalmanFilter(s, np.zeros(3), np.eye(3)), {}),
+        (lambda s: WassersteinKalmanFilter(s, np.zeros(3), np.eye(3), 0.3), {"joint_set": WassersteinSet(0.3)}),
+        (
+            lambda s: DRE(s, np.zeros(3), np.eye(3), MomentSet(theta2=1.2), MomentSet(theta2=1.1)),
+            {"state_set": MomentSet(theta2=1.2), "noise_set": MomentSet(theta2=1.1)},
+        ),
+    ],
+)
 def test_estimator_instances_are_verified_with_their_own_update(make, sets):
     sys, Y = _system(2)
     v = verify_run(sys, np.zeros(3), np.eye(3), Y[:6], method=make(sys), every=2, **sets)
@@ -141,7 +159,7 @@ def test_public_api_and_refusals():
         verify_run(sys, np.zeros(3), np.eye(3), Y, method="dre", state_set=TraceCapped())
 
 
-USER_FILE = '''
+USER_FILE = """
 import numpy as np
 from drise_opt import StepOutput
 
@@ -152,7 +170,7 @@ def kalman(x_pred, P_pred, y, m):
     s = y - x_pred @ C.T
     A = np.eye(V.shape[0]) - K @ C
     return x_pred + s @ K.T, (A @ V @ A.T + K @ R @ K.T)[None]
-'''
+"""
 
 
 def test_verify_command_with_a_user_update(tmp_path, capsys):
@@ -161,8 +179,22 @@ def test_verify_command_with_a_user_update(tmp_path, capsys):
     f = tmp_path / "mine.py"
     f.write_text(USER_FILE)
     out = tmp_path / "v"
-    argv = ["verify", "--update", f"{f}:kalman", "--input", "no", "--theta2x", "1", "--steps", "10", "--every", "5",
-            "--out", str(out), "--no-progress"]
+    argv = [
+        "verify",
+        "--update",
+        f"{f}:kalman",
+        "--input",
+        "no",
+        "--theta2x",
+        "1",
+        "--steps",
+        "10",
+        "--every",
+        "5",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "kalman (form=paper) vs min-max SDP over 2 steps" in text and "yes" in text

@@ -64,9 +64,13 @@ CASES = [(1, 1, 0.3), (2, 1, 0.05), (2, 2, 1.0), (3, 2, 0.4), (4, 4, 0.2)]
 # ------------------------------------------------------------------ the set
 @pytest.mark.parametrize(
     "bad,msg",
-    [(-0.1, "radius must satisfy radius >= 0, got -0.1"), (math.nan, "radius must be a real number"),
-     (math.inf, "radius must be finite"), (True, "radius must be a real number"),
-     ("0.1", "radius must be a real number")],
+    [
+        (-0.1, "radius must satisfy radius >= 0, got -0.1"),
+        (math.nan, "radius must be a real number"),
+        (math.inf, "radius must be finite"),
+        (True, "radius must be a real number"),
+        ("0.1", "radius must be a real number"),
+    ],
 )
 def test_set_rejects_bad_radius(bad, msg):
     with pytest.raises(ParameterRangeError, match=msg):
@@ -152,8 +156,10 @@ def test_linear_oracle_is_the_maximiser():
         assert np.sum(D * S) <= np.sum(D * L) * (1 + 1e-12)
     S = cp.Variable((d, d), symmetric=True)
     X = cp.Variable((d, d))
-    prob = cp.Problem(cp.Maximize(cp.trace(D @ S)),
-                      [cp.bmat([[S, X], [X.T, Sn]]) >> 0, cp.trace(S) - 2 * cp.trace(X) <= rho**2 - np.trace(Sn)])
+    prob = cp.Problem(
+        cp.Maximize(cp.trace(D @ S)),
+        [cp.bmat([[S, X], [X.T, Sn]]) >> 0, cp.trace(S) - 2 * cp.trace(X) <= rho**2 - np.trace(Sn)],
+    )
     prob.solve(solver="CLARABEL")
     assert prob.value == pytest.approx(np.sum(D * L), rel=1e-6)
 
@@ -261,8 +267,11 @@ def test_solver_failure_carries_the_status():
     [
         (lambda: WassersteinSet(0.1).least_favourable(np.eye(3)[:2], 1), DimensionError, r"square 2-D array"),
         (lambda: WassersteinSet(0.1).least_favourable(np.eye(3), 3), DimensionError, r"1 <= n < 3"),
-        (lambda: WassersteinSet(0.1).least_favourable(np.eye(3), 1, algorithm="newton"), ParameterRangeError,
-         r"algorithm must be one of \('frank-wolfe',\) here, got 'newton'; the SDP is drise_opt.sdp"),
+        (
+            lambda: WassersteinSet(0.1).least_favourable(np.eye(3), 1, algorithm="newton"),
+            ParameterRangeError,
+            r"algorithm must be one of \('frank-wolfe',\) here, got 'newton'; the SDP is drise_opt.sdp",
+        ),
         (lambda: GelbrichSDP(2, 2).solve(np.eye(3), 0.1), DimensionError, r"1 <= n < 3|shape \(4, 4\)"),
         (lambda: GelbrichSDP(2, 2, form="polar"), ParameterRangeError, r"form must be one of"),
         (lambda: GelbrichSDP(2, 2).solve(np.eye(4), -1.0), ParameterRangeError, r"radius >= 0"),
@@ -299,8 +308,14 @@ def test_one_step_worst_case_grows_with_the_radius():
 
 def test_traces_exceed_the_kalman_filter_and_grow_with_the_radius():
     """Along a run this is observed (25 random systems, radii up to 2), not proved (note W5)."""
-    assert_traces_grow(lambda s, x0, P0, r: WassersteinKalmanFilter(s, x0, P0, radius=r),
-                       [0.0, 0.02, 0.1, 0.3], [(2, 1), (3, 2), (2, 2)], steps=30, seed0=40, what="radius")
+    assert_traces_grow(
+        lambda s, x0, P0, r: WassersteinKalmanFilter(s, x0, P0, radius=r),
+        [0.0, 0.02, 0.1, 0.3],
+        [(2, 1), (3, 2), (2, 2)],
+        steps=30,
+        seed0=40,
+        what="radius",
+    )
 
 
 def test_sdp_and_frank_wolfe_filters_agree_along_a_run():

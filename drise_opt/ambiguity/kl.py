@@ -127,8 +127,7 @@ class KLSet(ParamEquality, AmbiguitySet):
     def _scalar(self) -> float:
         if self.batch_size is not None:
             raise ParameterRangeError(
-                "a KLSet with per-trial tolerances describes one ball per trial; give the SDP one "
-                "trial's set at a time"
+                "a KLSet with per-trial tolerances describes one ball per trial; give the SDP one trial's set at a time"
             )
         return float(self.tolerance)
 

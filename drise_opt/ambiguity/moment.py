@@ -73,8 +73,11 @@ class MomentSet(ParamEquality, AmbiguitySet):
     @property
     def is_nominal(self) -> bool:
         """True when the set holds only the nominal distribution (theta1 = theta2 = 1, theta3 = 0)."""
-        return bool(np.all(np.asarray(self.theta1) == 1.0) and np.all(np.asarray(self.theta2) == 1.0)
-                    and np.all(np.asarray(self.theta3) == 0.0))
+        return bool(
+            np.all(np.asarray(self.theta1) == 1.0)
+            and np.all(np.asarray(self.theta2) == 1.0)
+            and np.all(np.asarray(self.theta3) == 0.0)
+        )
 
     @property
     def has_mean_ball(self) -> bool:  # type: ignore[override]

@@ -62,7 +62,8 @@ class NoiseCentricSet:
             s = check_set(name, getattr(self, name))
             if s.batch_size is not None:
                 raise ParameterRangeError(
-                    f"{name} must have scalar parameters (a NoiseCentricSet is one pair of sets; build one per trial)")
+                    f"{name} must have scalar parameters (a NoiseCentricSet is one pair of sets; build one per trial)"
+                )
 
     @property
     def is_nominal(self) -> bool:
@@ -94,8 +95,10 @@ class NoiseCentricSet:
             Nominal process- and measurement-noise covariances.
         """
         if type(self.process) is MomentSet and type(self.measurement) is MomentSet:
-            return (self.process.least_favourable_cov(np.asarray(Q, float)),
-                    self.measurement.least_favourable_cov(np.asarray(R, float)))
+            return (
+                self.process.least_favourable_cov(np.asarray(Q, float)),
+                self.measurement.least_favourable_cov(np.asarray(R, float)),
+            )
         return None
 
     def largest_trace_process(self, Q: np.ndarray) -> np.ndarray:
@@ -112,5 +115,6 @@ class NoiseCentricSet:
         if V is None:
             raise ParameterRangeError(
                 f"{type(self.process).__name__} has no closed-form largest-trace member (needed for a step "
-                f"without measurements)")
+                f"without measurements)"
+            )
         return np.asarray(V, dtype=float)

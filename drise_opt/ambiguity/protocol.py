@@ -188,13 +188,36 @@ class AmbiguitySet(ABC):
 
 
 #: Names a subclass may define without changing the set it inherits.
-_NEUTRAL = frozenset({
-    "__module__", "__qualname__", "__doc__", "__dict__", "__weakref__", "__annotations__",
-    "__dataclass_fields__", "__dataclass_params__", "__init__", "__repr__", "__eq__", "__hash__",
-    "__setattr__", "__delattr__", "__match_args__", "__abstractmethods__", "_abc_impl",
-    "__slots__", "__getstate__", "__setstate__", "__orig_bases__", "__parameters__",
-    "__firstlineno__", "__static_attributes__", "__annotate_func__", "__annotations_cache__",
-})
+_NEUTRAL = frozenset(
+    {
+        "__module__",
+        "__qualname__",
+        "__doc__",
+        "__dict__",
+        "__weakref__",
+        "__annotations__",
+        "__dataclass_fields__",
+        "__dataclass_params__",
+        "__init__",
+        "__repr__",
+        "__eq__",
+        "__hash__",
+        "__setattr__",
+        "__delattr__",
+        "__match_args__",
+        "__abstractmethods__",
+        "_abc_impl",
+        "__slots__",
+        "__getstate__",
+        "__setstate__",
+        "__orig_bases__",
+        "__parameters__",
+        "__firstlineno__",
+        "__static_attributes__",
+        "__annotate_func__",
+        "__annotations_cache__",
+    }
+)
 
 
 def _owner(cls: type, name: str) -> type:

@@ -355,9 +355,21 @@ def nominal_solution(Sigma_nom: np.ndarray, n: int) -> LeastFavourable:
     """The radius-0 answer: ``Sigma* = Sigma_nom`` and its Bayes (Kalman) gain."""
     K, post = bayes_posterior(Sigma_nom, n)
     return LeastFavourable(
-        covariance=Sigma_nom.copy(), gain=K, posterior=post, value=float(np.trace(post)), distance=0.0,
-        radius=0.0, algorithm="nominal", iterations=0, residual=0.0, gap=0.0, multiplier=math.nan,
-        status="nominal", solver="numpy", tolerance=0.0, solve_time=0.0,
+        covariance=Sigma_nom.copy(),
+        gain=K,
+        posterior=post,
+        value=float(np.trace(post)),
+        distance=0.0,
+        radius=0.0,
+        algorithm="nominal",
+        iterations=0,
+        residual=0.0,
+        gap=0.0,
+        multiplier=math.nan,
+        status="nominal",
+        solver="numpy",
+        tolerance=0.0,
+        solve_time=0.0,
     )
 
 
@@ -414,8 +426,8 @@ def gelbrich_linear_oracle(D: np.ndarray, Sigma_nom: np.ndarray, radius: float) 
         q = 1.0 / (t + a)
         F = float(np.sum(w * q * q))
         dF = -2.0 * float(np.sum(w * q * q * q))
-        u = F ** -0.5
-        du = -0.5 * F ** -1.5 * dF
+        u = F**-0.5
+        du = -0.5 * F**-1.5 * dF
         step = (1.0 / radius - u) / du
         if not step > 0.0:  # at the root (or past it by round-off)
             break
@@ -560,8 +572,19 @@ def frank_wolfe(
     Sigma = S * c
     K, post = bayes_posterior(Sigma, n)
     return LeastFavourable(
-        covariance=Sigma, gain=K, posterior=post, value=float(np.trace(post)),
-        distance=gelbrich_distance(Sigma, Sigma_nom), radius=float(radius), algorithm="frank-wolfe",
-        iterations=it, residual=residual, gap=gap * c, multiplier=gamma, status="converged",
-        solver="numpy", tolerance=tol, solve_time=time.perf_counter() - t0,
+        covariance=Sigma,
+        gain=K,
+        posterior=post,
+        value=float(np.trace(post)),
+        distance=gelbrich_distance(Sigma, Sigma_nom),
+        radius=float(radius),
+        algorithm="frank-wolfe",
+        iterations=it,
+        residual=residual,
+        gap=gap * c,
+        multiplier=gamma,
+        status="converged",
+        solver="numpy",
+        tolerance=tol,
+        solve_time=time.perf_counter() - t0,
     )

@@ -44,9 +44,22 @@ __all__ = ["SweepConfig", "SweepConfigError", "load_sweep_config", "EXPERIMENTS"
 
 #: The experiments a config can name.
 EXPERIMENTS: dict[str, Callable[[], Experiment]] = {
-    "linear": LinearExperiment, "vehicle": VehicleMonteCarlo, "wang-ye": WangYeExperiment}
-_TOP = {"experiment": str, "runs": int, "seed": int, "n_jobs": int, "scheduler": str, "store": str, "out": str,
-        "chunk_runs": int, "base": dict, "grid": dict}
+    "linear": LinearExperiment,
+    "vehicle": VehicleMonteCarlo,
+    "wang-ye": WangYeExperiment,
+}
+_TOP = {
+    "experiment": str,
+    "runs": int,
+    "seed": int,
+    "n_jobs": int,
+    "scheduler": str,
+    "store": str,
+    "out": str,
+    "chunk_runs": int,
+    "base": dict,
+    "grid": dict,
+}
 
 
 class SweepConfigError(ParameterRangeError):
@@ -83,8 +96,11 @@ def _value(key: str, value: Any, default: Any) -> Any:
         ok = isinstance(value, list) and len(value) > 0 and all(isinstance(v, str) for v in value)
         value = tuple(value) if ok else value
     elif isinstance(default, tuple):
-        ok = isinstance(value, list) and len(value) == len(default) and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        ok = (
+            isinstance(value, list)
+            and len(value) == len(default)
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        )
         value = tuple(float(v) for v in value) if ok else value
     elif isinstance(default, str):
         ok = isinstance(value, str)
@@ -126,8 +142,9 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
     if name not in EXPERIMENTS:
         raise SweepConfigError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {name!r}")
     experiment = EXPERIMENTS[name]()
-    defaults = {f.name: getattr(experiment.default_config(), f.name)
-                for f in dataclasses.fields(experiment.default_config())}
+    defaults = {
+        f.name: getattr(experiment.default_config(), f.name) for f in dataclasses.fields(experiment.default_config())
+    }
     base_kw = {}
     for key, value in raw.get("base", {}).items():
         if key not in defaults:
@@ -162,6 +179,15 @@ def load_sweep_config(path: str | Path) -> SweepConfig:
     if isinstance(raw["grid"], list):  # the union of the blocks, every point with every varied key
         keys = list(dict.fromkeys(k for g in parsed for k in g))
         grid = [{k: p.get(k, getattr(base, k)) for k in keys} for g in parsed for p in grid_points(base, g)]
-    return SweepConfig(experiment, base, grid, runs=raw.get("runs", 20), seed=raw.get("seed", 0),
-                       n_jobs=raw.get("n_jobs", 1), scheduler=raw.get("scheduler"), store=raw.get("store"),
-                       out=raw.get("out", "sweep_out"), chunk_runs=raw.get("chunk_runs"))
+    return SweepConfig(
+        experiment,
+        base,
+        grid,
+        runs=raw.get("runs", 20),
+        seed=raw.get("seed", 0),
+        n_jobs=raw.get("n_jobs", 1),
+        scheduler=raw.get("scheduler"),
+        store=raw.get("store"),
+        out=raw.get("out", "sweep_out"),
+        chunk_runs=raw.get("chunk_runs"),
+    )

@@ -59,12 +59,31 @@ from ..filters.sdp_robust import SDP_KERNEL_INPUT
 from ..filters.wasserstein import WASSERSTEIN_KERNEL, wasserstein_options
 from ..linalg import RANK_RTOL
 
-__all__ = ["ESTIMATORS", "INPUT_ESTIMATORS", "EstimatorSettings", "ExtendedSetFilter", "check_methods",
-           "linear_estimators", "extended_estimators"]
+__all__ = [
+    "ESTIMATORS",
+    "INPUT_ESTIMATORS",
+    "EstimatorSettings",
+    "ExtendedSetFilter",
+    "check_methods",
+    "linear_estimators",
+    "extended_estimators",
+]
 
 #: Every estimator name (module docstring), in table order.
-ESTIMATORS = ("DRISE", "ISE", "DRE", "KF", "DRISE (clip d)", "WKF", "KLKF", "W-DRISE", "KL-DRISE", "SDP", "PG-ISE",
-              "DRISE (cons.)")
+ESTIMATORS = (
+    "DRISE",
+    "ISE",
+    "DRE",
+    "KF",
+    "DRISE (clip d)",
+    "WKF",
+    "KLKF",
+    "W-DRISE",
+    "KL-DRISE",
+    "SDP",
+    "PG-ISE",
+    "DRISE (cons.)",
+)
 #: The names that estimate the unknown input.
 INPUT_ESTIMATORS = ("DRISE", "ISE", "DRISE (clip d)", "W-DRISE", "KL-DRISE", "SDP", "PG-ISE", "DRISE (cons.)")
 _BASELINE = "measurement only"
@@ -175,9 +194,21 @@ class ExtendedSetFilter(ExtendedEstimator):
 
     KINDS = ("WKF", "KLKF", "W-DRISE", "KL-DRISE", "SDP")
 
-    def __init__(self, model: Any, Q: np.ndarray, R: np.ndarray, x0: np.ndarray, P0: np.ndarray, kind: str, *,
-                 radius: float = 0.0, tolerance: float = 0.0, state_set: MomentSet = MomentSet(),
-                 noise_set: MomentSet = MomentSet(), angle_outputs: Sequence[int] = ()) -> None:
+    def __init__(
+        self,
+        model: Any,
+        Q: np.ndarray,
+        R: np.ndarray,
+        x0: np.ndarray,
+        P0: np.ndarray,
+        kind: str,
+        *,
+        radius: float = 0.0,
+        tolerance: float = 0.0,
+        state_set: MomentSet = MomentSet(),
+        noise_set: MomentSet = MomentSet(),
+        angle_outputs: Sequence[int] = (),
+    ) -> None:
         if kind not in self.KINDS:
             raise ParameterRangeError(f"kind must be one of {self.KINDS}, got {kind!r}")
         super().__init__(model, Q, R, x0, P0, angle_outputs=angle_outputs)
@@ -208,9 +239,17 @@ def _fw_defaults() -> tuple[float, int]:
     return FW_TOL, FW_MAX_ITER
 
 
-def extended_estimators(s: EstimatorSettings, methods: Sequence[str], model: Any, Q: np.ndarray, R: np.ndarray,
-                        x0: np.ndarray, P0: np.ndarray, *,
-                        angle_outputs: Sequence[int] = ()) -> dict[str, Callable[[], Any]]:
+def extended_estimators(
+    s: EstimatorSettings,
+    methods: Sequence[str],
+    model: Any,
+    Q: np.ndarray,
+    R: np.ndarray,
+    x0: np.ndarray,
+    P0: np.ndarray,
+    *,
+    angle_outputs: Sequence[int] = (),
+) -> dict[str, Callable[[], Any]]:
     """Fresh-estimator factories ``() -> estimator`` of ``methods`` on a nonlinear ``model``
     (without ``measurement only``).
 
@@ -242,8 +281,9 @@ def extended_estimators(s: EstimatorSettings, methods: Sequence[str], model: Any
     }
 
     def set_filter(kind: str) -> Callable[[], Any]:
-        return lambda: ExtendedSetFilter(model, Q, R, x0, P0, kind, radius=s.radius,
-                                         tolerance=s.tolerance, state_set=sx, noise_set=sv, **kw)
+        return lambda: ExtendedSetFilter(
+            model, Q, R, x0, P0, kind, radius=s.radius, tolerance=s.tolerance, state_set=sx, noise_set=sv, **kw
+        )
 
     for kind in ExtendedSetFilter.KINDS:
         facs[kind] = set_filter(kind)

@@ -28,8 +28,16 @@ from ..systems import LTVSystem
 from .estimators import check_methods, check_set_parameters, linear_estimators
 from .protocol import RUN_COLUMNS, ExperimentRun, rmse, run_ids, run_rng
 
-__all__ = ["LinearScenario", "LinearExperiment", "linear_target", "simulate_linear", "simulate_linear_batch",
-           "estimators", "X0", "P0"]
+__all__ = [
+    "LinearScenario",
+    "LinearExperiment",
+    "linear_target",
+    "simulate_linear",
+    "simulate_linear_batch",
+    "estimators",
+    "X0",
+    "P0",
+]
 
 #: The estimators' initial estimate and covariance (the demo's).
 X0 = np.zeros(4)
@@ -164,8 +172,9 @@ def simulate_linear(sc: LinearScenario, rng: np.random.Generator) -> tuple[np.nd
     return X, X + V, D
 
 
-def simulate_linear_batch(sc: LinearScenario,
-                          rngs: Iterable[np.random.Generator]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def simulate_linear_batch(
+    sc: LinearScenario, rngs: Iterable[np.random.Generator]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`simulate_linear` for many runs at once: ``X``, ``Y`` (B, N, 4) and ``D`` (B, N, 2).
 
     Each run draws from its own generator exactly as :func:`simulate_linear` does, and the state
@@ -208,8 +217,6 @@ def estimators(sc: LinearScenario) -> dict[str, Callable]:
     return linear_estimators(sc, sc.methods)
 
 
-
-
 @dataclass(frozen=True)
 class LinearExperiment:
     """The built-in linear example as an experiment (module docstring).
@@ -230,8 +237,9 @@ class LinearExperiment:
         """The demo's scenario."""
         return LinearScenario()
 
-    def simulate(self, config: LinearScenario, runs: Iterable[int],
-                 seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def simulate(
+        self, config: LinearScenario, runs: Iterable[int], seed: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``X``, ``Y`` (B, N, 4) and ``D`` (B, N, 2) of the runs.
 
         Parameters
@@ -269,17 +277,27 @@ class LinearExperiment:
             ed = rmse(res.d - D) if res.d.shape[-1] else np.full(len(ids), np.nan)
             for i, r in enumerate(ids):
                 failed = bool(res.failed_step[i] >= 0)
-                rows.append(dict(run=r, method=name, rmse_x=np.nan if failed else float(ex[i]),
-                                 rmse_d=np.nan if failed else float(ed[i]), failed=failed,
-                                 reason=str(res.failure[i])))
+                rows.append(
+                    dict(
+                        run=r,
+                        method=name,
+                        rmse_x=np.nan if failed else float(ex[i]),
+                        rmse_d=np.nan if failed else float(ed[i]),
+                        failed=failed,
+                        reason=str(res.failure[i]),
+                    )
+                )
         if "measurement only" in config.methods:
             meas = rmse(Y - X)  # x_hat = C^+ y = y (C = I)
-            rows += [dict(run=r, method="measurement only", rmse_x=float(meas[i]), rmse_d=np.nan, failed=False,
-                          reason="") for i, r in enumerate(ids)]
+            rows += [
+                dict(run=r, method="measurement only", rmse_x=float(meas[i]), rmse_d=np.nan, failed=False, reason="")
+                for i, r in enumerate(ids)
+            ]
         order = {m: i for i, m in enumerate(config.methods)}
         table = pd.DataFrame(rows, columns=list(RUN_COLUMNS))
-        return table.sort_values(["method", "run"], key=lambda c: c.map(order) if c.name == "method" else c,
-                                 kind="stable").reset_index(drop=True)
+        return table.sort_values(
+            ["method", "run"], key=lambda c: c.map(order) if c.name == "method" else c, kind="stable"
+        ).reset_index(drop=True)
 
     def run_experiment(self, config: LinearScenario, *, runs: Any, seed: int) -> ExperimentRun:
         """:meth:`run` over ``runs`` (a count or run indices) as an :class:`ExperimentRun`.

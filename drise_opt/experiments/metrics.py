@@ -63,9 +63,7 @@ def state_errors(x: ArrayLike, x_hat: ArrayLike, *, angle_index: int | None = 2)
     e = x - x_hat
     if angle_index is not None:
         if not 0 <= int(angle_index) < x.shape[1]:
-            raise ParameterRangeError(
-                f"angle_index must be in [0, {x.shape[1] - 1}] or None, got {angle_index}"
-            )
+            raise ParameterRangeError(f"angle_index must be in [0, {x.shape[1] - 1}] or None, got {angle_index}")
         e[:, int(angle_index)] = wrap_angle(e[:, int(angle_index)])
     return e
 

@@ -13,8 +13,14 @@ import numpy as np
 __all__ = ["heatmap", "lineplot", "regime_map"]
 
 
-def heatmap(summary: Any, x: str, y: str, value: str = "rmse_x_mean", methods: Sequence[str] | None = None,
-            annotate: bool = False) -> Any:
+def heatmap(
+    summary: Any,
+    x: str,
+    y: str,
+    value: str = "rmse_x_mean",
+    methods: Sequence[str] | None = None,
+    annotate: bool = False,
+) -> Any:
     """``value`` over the grid of ``x`` and ``y``, one panel per method (shared colour scale).
 
     Parameters
@@ -50,8 +56,15 @@ def heatmap(summary: Any, x: str, y: str, value: str = "rmse_x_mean", methods: S
             for (i, j), v in np.ndenumerate(G):
                 if np.isfinite(v):
                     light = (v - vmin) < 0.5 * (vmax - vmin)
-                    ax.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize="small",
-                            color="white" if light else "black")
+                    ax.text(
+                        j,
+                        i,
+                        f"{v:.3g}",
+                        ha="center",
+                        va="center",
+                        fontsize="small",
+                        color="white" if light else "black",
+                    )
         ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
         ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
         ax.set_title(m)
@@ -90,7 +103,7 @@ def lineplot(summary: Any, x: str, metric: str = "rmse_x", methods: Sequence[str
         mean, ci = g[f"{metric}_mean"].to_numpy(float), g[f"{metric}_ci95"].to_numpy(float)
         if not np.isfinite(mean).any():
             continue
-        line, = ax.plot(g[x], mean, "o-", label=m)
+        (line,) = ax.plot(g[x], mean, "o-", label=m)
         ax.fill_between(g[x], mean - ci, mean + ci, color=line.get_color(), alpha=0.2)
     ax.set_xlabel(x)
     ax.set_ylabel(f"{metric} (mean, 95 % CI)")
@@ -102,8 +115,9 @@ def _cell_label(prob: float, size: float) -> str:
     return "none" if prob == 0 else f"{100 * prob:g} % x {size:g}\N{GREEK SMALL LETTER SIGMA}"
 
 
-def regime_map(cells: Any, title: str = "", methods: Sequence[str] | None = None, ncols: int = 3,
-               saturate: float = 3.0) -> Any:
+def regime_map(
+    cells: Any, title: str = "", methods: Sequence[str] | None = None, ncols: int = 3, saturate: float = 3.0
+) -> Any:
     """A regime map (:func:`~drise_opt.experiments.regime.regime_cells` of one metric): a first panel
     with each cell's best method and the runner-up's ratio to it, then one panel per method with its
     ratio to the cell's best and the ratio's 95 % half-width, and its failed (``f``) and exploded
@@ -130,16 +144,21 @@ def regime_map(cells: Any, title: str = "", methods: Sequence[str] | None = None
 
     methods = list(dict.fromkeys(cells["method"])) if methods is None else list(methods)
     amps = sorted({tuple(a) for a in cells["d_amplitude"]})
-    outl = sorted({(float(p), float(s) if p > 0 else 0.0) for p, s in zip(cells["outlier_prob"], cells["outlier_size"],
-                                                                            strict=True)})
+    outl = sorted(
+        {
+            (float(p), float(s) if p > 0 else 0.0)
+            for p, s in zip(cells["outlier_prob"], cells["outlier_size"], strict=True)
+        }
+    )
 
     def index(row: Any) -> tuple[int, int]:
         p = float(row["outlier_prob"])
         return amps.index(tuple(row["d_amplitude"])), outl.index((p, float(row["outlier_size"]) if p > 0 else 0.0))
 
     nrows = -(-(len(methods) + 1) // ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(6.0 * ncols, (0.55 * len(amps) + 1.0) * nrows + 0.8), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(6.0 * ncols, (0.55 * len(amps) + 1.0) * nrows + 0.8), squeeze=False, layout="constrained"
+    )
     flat = axes.ravel()
     win = winners(cells)
     palette = plt.get_cmap("tab20")
@@ -170,21 +189,37 @@ def regime_map(cells: Any, title: str = "", methods: Sequence[str] | None = None
                 txt = "-"
             bad = ", ".join(f"{k}{int(r[c])}" for k, c in (("f", "runs_failed"), ("e", "runs_exploded")) if r[c])
             dark = np.isfinite(G[i, j]) and G[i, j] >= 2.0
-            ax.text(j, i, txt + (f"\n{bad}" if bad else ""), ha="center", va="center", fontsize=5.5,
-                    color=("gold" if dark else "firebrick") if bad else ("white" if dark else "black"))
+            ax.text(
+                j,
+                i,
+                txt + (f"\n{bad}" if bad else ""),
+                ha="center",
+                va="center",
+                fontsize=5.5,
+                color=("gold" if dark else "firebrick") if bad else ("white" if dark else "black"),
+            )
         im = ax.imshow(G, aspect="auto", cmap="Blues", norm=norm)
         ax.set_title(f"{m}: ratio to the cell's best, 95 % CI", fontsize=8)
     for ax in flat[: len(methods) + 1]:
         ax.set_yticks(range(len(amps)), [f"{a[0]:g}, {a[1]:g}" for a in amps], fontsize=6)
         ax.set_xticks(range(len(outl)), [_cell_label(p, s) for p, s in outl], rotation=45, ha="right", fontsize=6)
-    for ax in flat[len(methods) + 1:]:
+    for ax in flat[len(methods) + 1 :]:
         ax.axis("off")
     if len(methods):
         ticks = [t for t in (1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 10.0) if t <= saturate]
-        cb = fig.colorbar(im, ax=flat.tolist(), shrink=0.5, aspect=40, ticks=ticks,
-                          label=f"ratio to the cell's best (saturates at {saturate:g})")
+        cb = fig.colorbar(
+            im,
+            ax=flat.tolist(),
+            shrink=0.5,
+            aspect=40,
+            ticks=ticks,
+            label=f"ratio to the cell's best (saturates at {saturate:g})",
+        )
         cb.ax.set_yticklabels([f"{t:g}" for t in ticks])
         cb.ax.minorticks_off()
-    fig.suptitle(title + ("\n" if title else "") + "rows: input amplitude; columns: outliers (probability per step "
-                 "and component x size); f: failed runs, e: exploded runs", fontsize=9)
+    fig.suptitle(
+        title + ("\n" if title else "") + "rows: input amplitude; columns: outliers (probability per step "
+        "and component x size); f: failed runs, e: exploded runs",
+        fontsize=9,
+    )
     return fig

@@ -135,7 +135,8 @@ def run_ids(runs: int | Iterable[int]) -> np.ndarray:
         ids: npt.NDArray[np.int_] = np.array([int(r) for r in cast(Iterable[int], runs)], dtype=np.int_)
     except (TypeError, ValueError):
         raise ParameterRangeError(
-            f"runs must be a positive integer or a sequence of run indices, got {runs!r}") from None
+            f"runs must be a positive integer or a sequence of run indices, got {runs!r}"
+        ) from None
     if ids.size == 0 or np.any(ids < 0) or np.unique(ids).size != ids.size:
         raise ParameterRangeError(f"runs must be distinct non-negative run indices, got {runs!r}")
     return ids
@@ -277,8 +278,11 @@ def summarize(runs: Any, methods: Sequence[str] | None = None, extra: Sequence[s
     """
     methods = list(dict.fromkeys(runs["method"])) if methods is None else list(methods)
     if extra is None:
-        extra = [c for c in runs.columns if c not in _NOT_METRICS and c not in ("rmse_x", "rmse_d")
-                 and runs[c].dtype.kind in "fi"]
+        extra = [
+            c
+            for c in runs.columns
+            if c not in _NOT_METRICS and c not in ("rmse_x", "rmse_d") and runs[c].dtype.kind in "fi"
+        ]
     out = []
     for m in methods:
         g = runs[runs["method"] == m]
@@ -384,6 +388,8 @@ def format_summary(rows: Sequence[SummaryRow]) -> str:
     """
     lines = [f"{'method':<22}{'RMSE(x)':>22}{'RMSE(d)':>22}{'failed':>8}", "-" * 74]
     for r in rows:
-        lines.append(f"{r.method:<22}{_ci(r.rmse_x_mean, r.rmse_x_ci95):>22}{_ci(r.rmse_d_mean, r.rmse_d_ci95):>22}"
-                     f"{r.runs_failed:>8}")
+        lines.append(
+            f"{r.method:<22}{_ci(r.rmse_x_mean, r.rmse_x_ci95):>22}{_ci(r.rmse_d_mean, r.rmse_d_ci95):>22}"
+            f"{r.runs_failed:>8}"
+        )
     return "\n".join(lines)

@@ -58,8 +58,9 @@ def ratio_ci95(a: Any, b: Any) -> tuple[float, float, int]:
 
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.shape != b.shape or a.ndim != 1:
-        raise ParameterRangeError(f"a and b must be paired 1-D arrays of one length, got shapes {a.shape} "
-                                  f"and {b.shape}")
+        raise ParameterRangeError(
+            f"a and b must be paired 1-D arrays of one length, got shapes {a.shape} and {b.shape}"
+        )
     ok = np.isfinite(a) & np.isfinite(b)
     a, b = a[ok], b[ok]
     n = int(a.size)
@@ -88,8 +89,9 @@ def cell_labels(frame: Any, keys: Sequence[str] = CELL_KEYS) -> list[str]:
 def _cell_frames(runs: Any, keys: Sequence[str]) -> list[tuple[dict[str, Any], Any]]:
     missing = [k for k in (*keys, "run", "method", "failed") if k not in runs.columns]
     if missing:
-        raise ParameterRangeError(f"runs must have the columns {missing} "
-                                  f"(columns: {', '.join(map(str, runs.columns))})")
+        raise ParameterRangeError(
+            f"runs must have the columns {missing} (columns: {', '.join(map(str, runs.columns))})"
+        )
     out = []
     # tuple-valued keys (amplitudes) group as strings and are recovered from the first row
     labels = cell_labels(runs, keys)
@@ -99,8 +101,13 @@ def _cell_frames(runs: Any, keys: Sequence[str]) -> list[tuple[dict[str, Any], A
     return out
 
 
-def regime_cells(runs: Any, keys: Sequence[str] = CELL_KEYS, metric: str = "rmse_x",
-                 exclude: Sequence[str] = ("measurement only",), explode: float = EXPLODE_FACTOR) -> Any:
+def regime_cells(
+    runs: Any,
+    keys: Sequence[str] = CELL_KEYS,
+    metric: str = "rmse_x",
+    exclude: Sequence[str] = ("measurement only",),
+    explode: float = EXPLODE_FACTOR,
+) -> Any:
     """One row per cell x method (module docstring): ``mean``, ``ci95``, ``runs_ok``,
     ``runs_failed``, ``runs_exploded``, ``best`` (the cell's best method), ``is_best``, ``ratio``,
     ``ratio_ci95``, ``pairs`` and ``within5``; methods with no finite value of ``metric`` in a cell
@@ -135,10 +142,12 @@ def regime_cells(runs: Any, keys: Sequence[str] = CELL_KEYS, metric: str = "rmse
             if v.empty and not g[(g["method"] == m)]["failed"].any():
                 continue  # no value of this metric (e.g. no input estimate)
             mean, half, n = mean_ci95(v.to_numpy())
-            per[m] = dict(values=v, mean=mean, ci95=half, runs_ok=n,
-                          runs_failed=int(g[g["method"] == m]["failed"].sum()))
-        clean = {m: p for m, p in per.items()
-                 if m not in exclude and p["runs_failed"] == 0 and math.isfinite(p["mean"])}
+            per[m] = dict(
+                values=v, mean=mean, ci95=half, runs_ok=n, runs_failed=int(g[g["method"] == m]["failed"].sum())
+            )
+        clean = {
+            m: p for m, p in per.items() if m not in exclude and p["runs_failed"] == 0 and math.isfinite(p["mean"])
+        }
         scale = min(clean.values(), key=lambda p: p["mean"]) if clean else None
         limit = explode * float(np.median(scale["values"].to_numpy())) if scale is not None else math.inf
         for m, p in per.items():  # an excluded baseline (measurement only) has no recursion to explode
@@ -146,9 +155,18 @@ def regime_cells(runs: Any, keys: Sequence[str] = CELL_KEYS, metric: str = "rmse
         cands = {m: p for m, p in clean.items() if p["runs_exploded"] == 0}
         best = min(cands, key=lambda m: cands[m]["mean"]) if cands else ""
         for m, p in per.items():
-            row = {**head, "method": m, "metric": metric, "mean": p["mean"], "ci95": p["ci95"],
-                   "runs_ok": p["runs_ok"], "runs_failed": p["runs_failed"], "runs_exploded": p["runs_exploded"],
-                   "best": best, "is_best": m == best}
+            row = {
+                **head,
+                "method": m,
+                "metric": metric,
+                "mean": p["mean"],
+                "ci95": p["ci95"],
+                "runs_ok": p["runs_ok"],
+                "runs_failed": p["runs_failed"],
+                "runs_exploded": p["runs_exploded"],
+                "best": best,
+                "is_best": m == best,
+            }
             if best:
                 b = per[best]["values"]
                 common = p["values"].index.intersection(b.index)
@@ -180,15 +198,24 @@ def winners(cells: Any, keys: Sequence[str] = CELL_KEYS, exclude: Sequence[str] 
     rows = []
     for head, g in _cell_frames(cells.assign(run=0, failed=False), keys):
         best = g[g["is_best"]]
-        others = g[~g["is_best"] & (g["runs_failed"] == 0) & (g["runs_exploded"] == 0) & ~g["method"].isin(exclude)
-                   & np.isfinite(g["ratio"].to_numpy(dtype=float))]
-        row = {**head, "best": best["method"].iloc[0] if len(best) else "",
-               "best_mean": float(best["mean"].iloc[0]) if len(best) else math.nan,
-               "best_ci95": float(best["ci95"].iloc[0]) if len(best) else math.nan}
+        others = g[
+            ~g["is_best"]
+            & (g["runs_failed"] == 0)
+            & (g["runs_exploded"] == 0)
+            & ~g["method"].isin(exclude)
+            & np.isfinite(g["ratio"].to_numpy(dtype=float))
+        ]
+        row = {
+            **head,
+            "best": best["method"].iloc[0] if len(best) else "",
+            "best_mean": float(best["mean"].iloc[0]) if len(best) else math.nan,
+            "best_ci95": float(best["ci95"].iloc[0]) if len(best) else math.nan,
+        }
         if len(others):
             ru = others.sort_values("ratio").iloc[0]
-            row.update(runner_up=ru["method"], runner_up_ratio=float(ru["ratio"]),
-                       runner_up_ratio_ci95=float(ru["ratio_ci95"]))
+            row.update(
+                runner_up=ru["method"], runner_up_ratio=float(ru["ratio"]), runner_up_ratio_ci95=float(ru["ratio_ci95"])
+            )
         else:
             row.update(runner_up="", runner_up_ratio=math.nan, runner_up_ratio_ci95=math.nan)
         rows.append(row)

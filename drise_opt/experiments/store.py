@@ -59,13 +59,18 @@ class SweepStore:
         Master seed.
     """
 
-    def __init__(self, path: str | os.PathLike, experiment: str, base: Any, points: list[dict[str, Any]],
-                 seed: int) -> None:
+    def __init__(
+        self, path: str | os.PathLike, experiment: str, base: Any, points: list[dict[str, Any]], seed: int
+    ) -> None:
         if not str(path):
             raise ParameterRangeError("store must be a non-empty directory path")
         self.path = Path(path)
-        self.key = {"experiment": experiment, "base": _jsonable(asdict(base)), "points": _jsonable(points),
-                    "seed": int(seed)}
+        self.key = {
+            "experiment": experiment,
+            "base": _jsonable(asdict(base)),
+            "points": _jsonable(points),
+            "seed": int(seed),
+        }
         digest = hashlib.sha256(json.dumps(self.key, sort_keys=True).encode()).hexdigest()
         manifest = self.path / "manifest.json"
         if manifest.exists():

@@ -51,8 +51,9 @@ def grid_points(base: Any, grid: Mapping[str, Sequence[Any]] | Sequence[Mapping[
             raise ParameterRangeError("grid must name at least one field")
         for name, values in grid.items():
             if name not in known:
-                raise ParameterRangeError(f"grid field {name!r} is not a setting of {type(base).__name__} "
-                                          f"(settings: {', '.join(known)})")
+                raise ParameterRangeError(
+                    f"grid field {name!r} is not a setting of {type(base).__name__} (settings: {', '.join(known)})"
+                )
             if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or len(values) == 0:
                 raise ParameterRangeError(f"grid field {name!r} needs a non-empty list of values, got {values!r}")
         names = list(grid)
@@ -151,8 +152,12 @@ def _run_chunk(experiment: Experiment, config: Any, start: int, stop: int, seed:
         return experiment.run(config, range(start, stop), seed)
     except Exception as err:  # recorded, by design: a failing point must not stop a sweep
         reason = f"{type(err).__name__}: {err}"
-        return pd.DataFrame([dict(run=r, method="", rmse_x=np.nan, rmse_d=np.nan, failed=True, reason=reason)
-                             for r in range(start, stop)])
+        return pd.DataFrame(
+            [
+                dict(run=r, method="", rmse_x=np.nan, rmse_d=np.nan, failed=True, reason=reason)
+                for r in range(start, stop)
+            ]
+        )
 
 
 def sweep(
@@ -199,8 +204,10 @@ def sweep(
     import pandas as pd
 
     if not isinstance(experiment, Experiment):
-        raise TypeError(f"experiment must implement the Experiment protocol (name, default_config, run), "
-                        f"got {type(experiment).__name__}")
+        raise TypeError(
+            f"experiment must implement the Experiment protocol (name, default_config, run), "
+            f"got {type(experiment).__name__}"
+        )
     base = experiment.default_config() if base is None else base
     points = grid_points(base, grid)
     checked = (("runs", runs), ("n_jobs", n_jobs)) + ((("chunk_runs", chunk_runs),) if chunk_runs is not None else ())
@@ -232,11 +239,11 @@ def sweep(
             for fut in _as_completed(futs):
                 finished(futs[fut], fut.result())
     else:
-        for (i, a, b) in todo:
+        for i, a, b in todo:
             finished((i, a, b), _run_chunk(experiment, configs[i], a, b, int(seed)))
     bar(0, close=True)
     parts = []
-    for (i, a, b) in chunks:
+    for i, a, b in chunks:
         t = done[(i, a, b)].copy()
         t.insert(0, "point", i)
         for k, (name, value) in enumerate(points[i].items()):
@@ -266,16 +273,23 @@ def _as_completed(futs: Mapping[Any, Any]):
     return as_completed(futs)
 
 
-def _run_dask(scheduler: Any, experiment: Experiment, configs: list[Any], todo: list[tuple[int, int, int]], seed: int,
-              finished: Callable[[tuple[int, int, int], Any], None]) -> None:
+def _run_dask(
+    scheduler: Any,
+    experiment: Experiment,
+    configs: list[Any],
+    todo: list[tuple[int, int, int]],
+    seed: int,
+    finished: Callable[[tuple[int, int, int], Any], None],
+) -> None:
     try:
         from dask.distributed import Client, as_completed
     except ImportError as err:  # pragma: no cover - optional extra
         raise ImportError("scheduler= needs dask.distributed: pip install drise-opt[dask]") from err
     client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
     try:
-        futs = {client.submit(_run_chunk, experiment, configs[i], a, b, seed, pure=False): (i, a, b)
-                for (i, a, b) in todo}
+        futs = {
+            client.submit(_run_chunk, experiment, configs[i], a, b, seed, pure=False): (i, a, b) for (i, a, b) in todo
+        }
         for fut in as_completed(list(futs)):
             finished(futs[fut], fut.result())
     finally:

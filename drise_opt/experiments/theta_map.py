@@ -21,12 +21,35 @@ from ..verify import verify_run
 __all__ = ["MAP_COLUMNS", "theta_map", "default_grid", "map_markdown"]
 
 #: Columns of :func:`theta_map`'s table (the statistics are :meth:`Verification.summary`'s).
-MAP_COLUMNS = ("method", "form", "theta1x", "theta2x", "theta3x", "theta1v", "theta2v", "theta3v", "status",
-               "steps_checked", "max_gain_err", "max_gain_rel_err", "max_cov_rel_err", "max_gap", "max_rel_excess",
-               "min_rel_bound_slack", "worst_state_is_theta2")
-_NAN_SUMMARY = {"steps_checked": 0, "max_gain_err": np.nan, "max_gain_rel_err": np.nan,
-                "max_cov_rel_err": np.nan, "max_gap": np.nan, "max_rel_excess": np.nan, "min_rel_bound_slack": np.nan,
-                "worst_state_is_theta2": None}
+MAP_COLUMNS = (
+    "method",
+    "form",
+    "theta1x",
+    "theta2x",
+    "theta3x",
+    "theta1v",
+    "theta2v",
+    "theta3v",
+    "status",
+    "steps_checked",
+    "max_gain_err",
+    "max_gain_rel_err",
+    "max_cov_rel_err",
+    "max_gap",
+    "max_rel_excess",
+    "min_rel_bound_slack",
+    "worst_state_is_theta2",
+)
+_NAN_SUMMARY = {
+    "steps_checked": 0,
+    "max_gain_err": np.nan,
+    "max_gain_rel_err": np.nan,
+    "max_cov_rel_err": np.nan,
+    "max_gap": np.nan,
+    "max_rel_excess": np.nan,
+    "min_rel_bound_slack": np.nan,
+    "worst_state_is_theta2": None,
+}
 
 
 def theta_map(
@@ -79,9 +102,14 @@ def theta_map(
         forms = ["paper"] if method == "dre" else ["paper", "consistent"]
         for form in forms:
             base = {
-                "method": method, "form": form,
-                "theta1x": sx.theta1, "theta2x": sx.theta2, "theta3x": sx.theta3,
-                "theta1v": sv.theta1, "theta2v": sv.theta2, "theta3v": sv.theta3,
+                "method": method,
+                "form": form,
+                "theta1x": sx.theta1,
+                "theta2x": sx.theta2,
+                "theta3x": sx.theta3,
+                "theta1v": sv.theta1,
+                "theta2v": sv.theta2,
+                "theta3v": sv.theta3,
             }
             try:
                 v = verify_run(system, x0, P0, Y, U, method=method, state_set=sx, noise_set=sv, form=form, every=every)
@@ -112,15 +140,23 @@ def map_markdown(rows: Any) -> str:
     rows : pandas.DataFrame
         What :func:`theta_map` returned.
     """
-    head = ("| method | form | theta2x | theta2v | theta1x | theta3x | theta3v | max gain err | max rel. cov err "
-            "| max gap | rel. excess J(K_closed) | rel. bound slack | Sigma = theta2 P |")
+    head = (
+        "| method | form | theta2x | theta2v | theta1x | theta3x | theta3v | max gain err | max rel. cov err "
+        "| max gap | rel. excess J(K_closed) | rel. bound slack | Sigma = theta2 P |"
+    )
     out = [head, "|" + "---|" * 13]
     for _, r in rows.iterrows():
         cells = [r["method"], r["form"], r["theta2x"], r["theta2v"], r["theta1x"], r["theta3x"], r["theta3v"]]
         if r["status"] != "ok":
             cells += [r["status"], "", "", "", "", ""]
         else:
-            cells += [f"{r['max_gain_err']:.1e}", f"{r['max_cov_rel_err']:.1e}", f"{r['max_gap']:.1e}",
-                      f"{r['max_rel_excess']:.1e}", f"{r['min_rel_bound_slack']:.1e}", str(r["worst_state_is_theta2"])]
+            cells += [
+                f"{r['max_gain_err']:.1e}",
+                f"{r['max_cov_rel_err']:.1e}",
+                f"{r['max_gap']:.1e}",
+                f"{r['max_rel_excess']:.1e}",
+                f"{r['min_rel_bound_slack']:.1e}",
+                str(r["worst_state_is_theta2"]),
+            ]
         out.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(out) + "\n"

@@ -60,8 +60,11 @@ def config_dict(result: ExperimentRun) -> dict[str, Any]:
         "seed": int(result.seed),
         "runs": runs,
         "seeding": "run r uses numpy.random.SeedSequence(seed, spawn_key=(r,)), shared by all methods",
-        "simulator": ("batched closed loop (drise_opt.sim.batch_loop), plant BatchPlant: CasADi RK4, "
-                      f"{PLANT_SUBSTEPS} substeps per sample, more at low speed") if batch is not None
+        "simulator": (
+            "batched closed loop (drise_opt.sim.batch_loop), plant BatchPlant: CasADi RK4, "
+            f"{PLANT_SUBSTEPS} substeps per sample, more at low speed"
+        )
+        if batch is not None
         else "scalar closed loop (drise_opt.sim.closed_loop), plant solve_ivp",
         "versions": _versions(),
     }

@@ -49,13 +49,23 @@ def table_rows(result: ExperimentRun) -> list[dict[str, Any]]:
     out = []
     for r in result.summary():
         paper = PAPER_TABLE.get(r.method, (math.nan, math.nan))
-        out.append({
-            "method": r.method, "rmse_x_mean": r.rmse_x_mean, "rmse_x_std": r.rmse_x_std,
-            "rmse_d_mean": r.rmse_d_mean, "rmse_d_std": r.rmse_d_std, "rmse_x_ci95": r.rmse_x_ci95,
-            "rmse_d_ci95": r.rmse_d_ci95, "cross_track_rms_mean": r.mean("cross_track_rms"),
-            "runs_ok": r.runs_ok, "runs_failed": r.runs_failed, "paper_rmse_x": paper[0], "paper_rmse_d": paper[1],
-            **{f"rmse_{c}": r.mean(f"rmse_{c}") for c in ("p_x", "p_y", "psi", "v")},
-        })
+        out.append(
+            {
+                "method": r.method,
+                "rmse_x_mean": r.rmse_x_mean,
+                "rmse_x_std": r.rmse_x_std,
+                "rmse_d_mean": r.rmse_d_mean,
+                "rmse_d_std": r.rmse_d_std,
+                "rmse_x_ci95": r.rmse_x_ci95,
+                "rmse_d_ci95": r.rmse_d_ci95,
+                "cross_track_rms_mean": r.mean("cross_track_rms"),
+                "runs_ok": r.runs_ok,
+                "runs_failed": r.runs_failed,
+                "paper_rmse_x": paper[0],
+                "paper_rmse_d": paper[1],
+                **{f"rmse_{c}": r.mean(f"rmse_{c}") for c in ("p_x", "p_y", "psi", "v")},
+            }
+        )
     return out
 
 
@@ -103,8 +113,9 @@ def table_markdown(result: ExperimentRun) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in table_rows(result):
-        comps = " | ".join("-" if not math.isfinite(r[f"rmse_{c}"]) else f"{r[f'rmse_{c}']:.3f}"
-                           for c in ("p_x", "p_y", "psi", "v"))
+        comps = " | ".join(
+            "-" if not math.isfinite(r[f"rmse_{c}"]) else f"{r[f'rmse_{c}']:.3f}" for c in ("p_x", "p_y", "psi", "v")
+        )
         out.append(
             f"| {r['method']} | {_ci(r['rmse_x_mean'], r['rmse_x_ci95'])} | "
             f"{'-' if not math.isfinite(r['rmse_x_std']) else format(r['rmse_x_std'], '.3f')} | "
@@ -154,28 +165,36 @@ def make_figures(result: ExperimentRun) -> dict[str, Figure]:
     tt = np.arange(batch.x_error_norm.shape[-1]) * batch.dt
     norms = {m: batch.x_error_norm[batch.methods.index(m)][:, 1:].astype(float) for m in ms}
     figs["fig2_state_errors"] = plot_error_envelopes(
-        tt[1:], norms, reference="DRISE" if "DRISE" in norms else None,
-        ylabel=r"$\|x_k - \hat x_k\|$, 1 s moving RMS", window=max(1, round(1.0 / batch.dt)),
+        tt[1:],
+        norms,
+        reference="DRISE" if "DRISE" in norms else None,
+        ylabel=r"$\|x_k - \hat x_k\|$, 1 s moving RMS",
+        window=max(1, round(1.0 / batch.dt)),
         title=f"State estimation error, {n_runs} runs",
     )
     ref = default_reference()
     figs["fig3_trajectories"] = plot_trajectories(
-        np.column_stack([ref.x, ref.y]), {m: r.x[:, :2] for m, r in ex.items()},
+        np.column_stack([ref.x, ref.y]),
+        {m: r.x[:, :2] for m, r in ex.items()},
         title="X-Y trajectories, each estimator in its own loop (run 0)",
     )
     dms = [m for m in INPUT_METHODS if m in batch.methods]
     if dms:
         tt = np.arange(batch.d_error_norm.shape[-1]) * batch.dt
         figs["fig4_input_errors"] = plot_error_envelopes(
-            tt, {m: batch.d_error_norm[batch.methods.index(m)].astype(float) for m in dms},
+            tt,
+            {m: batch.d_error_norm[batch.methods.index(m)].astype(float) for m in dms},
             reference="ISE" if "ISE" in dms and len(dms) > 1 else None,
-            ylabel=r"$\|d_k - \hat d_k\|$, 1 s moving RMS", window=max(1, round(1.0 / batch.dt)),
+            ylabel=r"$\|d_k - \hat d_k\|$, 1 s moving RMS",
+            window=max(1, round(1.0 / batch.dt)),
             title=f"Unknown-input estimation error, {n_runs} runs",
         )
     if est:
         figs["fig5_covariance_traces"] = plot_covariance_traces(
-            t[1:], {m: r.p_trace[1:] for m, r in est.items()},
-            {m: ex[m].pd_trace for m in INPUT_METHODS if m in ex}, t_d=t[:-1],
+            t[1:],
+            {m: r.p_trace[1:] for m, r in est.items()},
+            {m: ex[m].pd_trace for m in INPUT_METHODS if m in ex},
+            t_d=t[:-1],
         )
     return figs
 

@@ -32,8 +32,17 @@ from ..sim.reference import default_reference
 from .protocol import ExperimentRun, run_ids, run_seed
 from .vehicle import VehicleExperiment
 
-__all__ = ["VehicleMonteCarlo", "RUN_FIELDS", "draw_run_noise", "run_experiment", "run_table", "merge_batches",
-           "examples", "scalar_plant", "PLANT_SUBSTEPS"]
+__all__ = [
+    "VehicleMonteCarlo",
+    "RUN_FIELDS",
+    "draw_run_noise",
+    "run_experiment",
+    "run_table",
+    "merge_batches",
+    "examples",
+    "scalar_plant",
+    "PLANT_SUBSTEPS",
+]
 
 #: RK4 substeps per sample of the batched plants (the minimum; more at low speed).
 PLANT_SUBSTEPS = 4
@@ -65,8 +74,9 @@ def scalar_plant(config: VehicleExperiment) -> Any:
     return KinematicPlant(method="casadi", rk4_substeps=PLANT_SUBSTEPS)
 
 
-def _simulate_chunk(config: VehicleExperiment, seed: int, ids: npt.NDArray[np.int_], keep_runs: Sequence[int],
-                    progress: bool, jit: bool) -> BatchLoopResult:
+def _simulate_chunk(
+    config: VehicleExperiment, seed: int, ids: npt.NDArray[np.int_], keep_runs: Sequence[int], progress: bool, jit: bool
+) -> BatchLoopResult:
     ref = default_reference()
     x0 = ref.initial_state()
     R = len(ids)
@@ -74,8 +84,19 @@ def _simulate_chunk(config: VehicleExperiment, seed: int, ids: npt.NDArray[np.in
     ests = {m: (BatchMeasurementOnly(R) if m == "measurement only" else f()) for m, f in facs.items()}
     plant = shared_plant(config.plant, substeps=PLANT_SUBSTEPS, jit=jit)  # compiled once per process
     noises = [draw_run_noise(config, seed, r) for r in ids]
-    return simulate_batch(plant, PurePursuitPI(dt=config.dt), ests, reference=ref, x0=x0, noises=noises,
-                          dt=config.dt, runs=ids, x_hat0=x0, keep_runs=keep_runs, progress=progress)
+    return simulate_batch(
+        plant,
+        PurePursuitPI(dt=config.dt),
+        ests,
+        reference=ref,
+        x0=x0,
+        noises=noises,
+        dt=config.dt,
+        runs=ids,
+        x_hat0=x0,
+        keep_runs=keep_runs,
+        progress=progress,
+    )
 
 
 def merge_batches(parts: Sequence[BatchLoopResult]) -> BatchLoopResult:
@@ -102,11 +123,22 @@ def merge_batches(parts: Sequence[BatchLoopResult]) -> BatchLoopResult:
     ex: dict = {}
     for p in parts:
         ex.update(p.examples)
-    return BatchLoopResult(methods, runs[order], parts[0].dt, state_rmse=cat("state_rmse"),
-                           state_components=cat("state_components"), input_rmse=cat("input_rmse"),
-                           input_components=cat("input_components"), cross_track_rms=cat("cross_track_rms"),
-                           failed_step=cat("failed_step"), failure=cat("failure"), x_error_norm=cat("x_error_norm"),
-                           d_error_norm=cat("d_error_norm"), p_trace=cat("p_trace"), examples=ex)
+    return BatchLoopResult(
+        methods,
+        runs[order],
+        parts[0].dt,
+        state_rmse=cat("state_rmse"),
+        state_components=cat("state_components"),
+        input_rmse=cat("input_rmse"),
+        input_components=cat("input_components"),
+        cross_track_rms=cat("cross_track_rms"),
+        failed_step=cat("failed_step"),
+        failure=cat("failure"),
+        x_error_norm=cat("x_error_norm"),
+        d_error_norm=cat("d_error_norm"),
+        p_trace=cat("p_trace"),
+        examples=ex,
+    )
 
 
 def run_experiment(
@@ -159,15 +191,31 @@ def run_experiment(
     else:
         chunks = np.array_split(ids, n_chunks)
         with ProcessPoolExecutor(max_workers=n_chunks) as pool:
-            futs = [pool.submit(_simulate_chunk, config, int(seed), c, keep, progress and i == 0, jit)
-                    for i, c in enumerate(chunks)]
+            futs = [
+                pool.submit(_simulate_chunk, config, int(seed), c, keep, progress and i == 0, jit)
+                for i, c in enumerate(chunks)
+            ]
             batch = merge_batches([f.result() for f in futs])
     return ExperimentRun("vehicle", replace(config, methods=batch.methods), int(seed), run_table(batch), batch)
 
 
 #: Columns of the vehicle experiment's per-run table (and ``runs.csv``).
-RUN_FIELDS = ("run", "method", "rmse_x", "rmse_d", "rmse_p_x", "rmse_p_y", "rmse_psi", "rmse_v", "rmse_d_beta",
-              "rmse_d_a", "cross_track_rms", "failed", "failed_step", "reason")
+RUN_FIELDS = (
+    "run",
+    "method",
+    "rmse_x",
+    "rmse_d",
+    "rmse_p_x",
+    "rmse_p_y",
+    "rmse_psi",
+    "rmse_v",
+    "rmse_d_beta",
+    "rmse_d_a",
+    "cross_track_rms",
+    "failed",
+    "failed_step",
+    "reason",
+)
 
 
 def run_table(batch: BatchLoopResult) -> Any:
@@ -184,15 +232,21 @@ def run_table(batch: BatchLoopResult) -> Any:
     for r_i, run in enumerate(batch.runs):
         for m_i, m in enumerate(batch.methods):
             comp, dcomp = batch.state_components[m_i, r_i], batch.input_components[m_i, r_i]
-            rows.append({
-                "run": int(run), "method": m, "rmse_x": float(batch.state_rmse[m_i, r_i]),
-                "rmse_d": float(batch.input_rmse[m_i, r_i]),
-                **{f"rmse_{c}": float(comp[i]) for i, c in enumerate(("p_x", "p_y", "psi", "v"))},
-                "rmse_d_beta": float(dcomp[0]), "rmse_d_a": float(dcomp[1]),
-                "cross_track_rms": float(batch.cross_track_rms[m_i, r_i]),
-                "failed": bool(batch.failed_step[m_i, r_i] >= 0),
-                "failed_step": int(batch.failed_step[m_i, r_i]), "reason": str(batch.failure[m_i, r_i]),
-            })
+            rows.append(
+                {
+                    "run": int(run),
+                    "method": m,
+                    "rmse_x": float(batch.state_rmse[m_i, r_i]),
+                    "rmse_d": float(batch.input_rmse[m_i, r_i]),
+                    **{f"rmse_{c}": float(comp[i]) for i, c in enumerate(("p_x", "p_y", "psi", "v"))},
+                    "rmse_d_beta": float(dcomp[0]),
+                    "rmse_d_a": float(dcomp[1]),
+                    "cross_track_rms": float(batch.cross_track_rms[m_i, r_i]),
+                    "failed": bool(batch.failed_step[m_i, r_i] >= 0),
+                    "failed_step": int(batch.failed_step[m_i, r_i]),
+                    "reason": str(batch.failure[m_i, r_i]),
+                }
+            )
     return pd.DataFrame(rows, columns=list(RUN_FIELDS))
 
 
@@ -245,8 +299,9 @@ class VehicleMonteCarlo:
         """
         return run_experiment(config, runs=runs, seed=seed, workers=1, keep_runs=()).runs
 
-    def run_experiment(self, config: VehicleExperiment, *, runs: int | Iterable[int], seed: int,
-                       **options: Any) -> ExperimentRun:
+    def run_experiment(
+        self, config: VehicleExperiment, *, runs: int | Iterable[int], seed: int, **options: Any
+    ) -> ExperimentRun:
         """:func:`run_experiment` (``options``: ``workers``, ``keep_runs``, ``progress``, ``jit``).
 
         Parameters

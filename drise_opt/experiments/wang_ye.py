@@ -161,8 +161,9 @@ class Episode:
         return self.X.shape[0]
 
 
-def _check_real(name: str, value: object, *, lo: float | None = None, hi: float | None = None,
-                lo_open: bool = False) -> float:
+def _check_real(
+    name: str, value: object, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False
+) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ParameterRangeError(f"{name} must be a real number, got {value!r}")
     v = float(value)
@@ -275,10 +276,12 @@ def _filters(episode: Episode, whitening: str) -> dict[str, tuple[Estimator, np.
     """The four methods of the comparison as ``name -> (estimator, measurements)``."""
     nominal = nominal_system()
     x0, P0 = np.zeros(2), np.eye(2)
-    huber = DRE(nominal, x0, P0, MomentSet(theta2=1.0), MomentSet(theta2=1.0), Contamination(K=1.4),
-                whitening=whitening)
-    dre = DRE(nominal, x0, P0, MomentSet(theta2=1.02), MomentSet(theta2=1.02), Contamination(eps=0.05),
-              whitening=whitening)
+    huber = DRE(
+        nominal, x0, P0, MomentSet(theta2=1.0), MomentSet(theta2=1.0), Contamination(K=1.4), whitening=whitening
+    )
+    dre = DRE(
+        nominal, x0, P0, MomentSet(theta2=1.02), MomentSet(theta2=1.02), Contamination(eps=0.05), whitening=whitening
+    )
     return {
         "TMKF": (KalmanFilter(true_system(episode), x0, P0), episode.Y_clean),
         "KF": (KalmanFilter(nominal, x0, P0), episode.Y),
@@ -287,8 +290,9 @@ def _filters(episode: Episode, whitening: str) -> dict[str, tuple[Estimator, np.
     }
 
 
-def estimate(episode: Episode, *, whitening: str = "cholesky",
-             methods: tuple[str, ...] = METHODS) -> dict[str, np.ndarray]:
+def estimate(
+    episode: Episode, *, whitening: str = "cholesky", methods: tuple[str, ...] = METHODS
+) -> dict[str, np.ndarray]:
     """Run the methods of Wang & Ye's comparison on one episode.
 
     Parameters
@@ -319,8 +323,9 @@ def estimate(episode: Episode, *, whitening: str = "cholesky",
     return out
 
 
-def episode_rmse(episode: Episode, *, whitening: str = "cholesky",
-                 methods: tuple[str, ...] = METHODS) -> dict[str, float]:
+def episode_rmse(
+    episode: Episode, *, whitening: str = "cholesky", methods: tuple[str, ...] = METHODS
+) -> dict[str, float]:
     """RMSE ``sqrt(mean_{k=1..T} ||x_k - x_hat_k||^2)`` of each method on one episode (Wang & Ye)."""
     est = estimate(episode, whitening=whitening, methods=methods)
     return {m: float(rmse(episode.X - Xh)) for m, Xh in est.items()}
@@ -425,8 +430,13 @@ class WangYeExperiment:
             it = tqdm(it, desc=f"alpha={config.alpha:g}, outliers={config.outlier_prob:g}", unit="episode")
         rows = []
         for r in it:
-            ep = simulate_episode(episode_seed(seed, r), alpha=config.alpha, outlier_prob=config.outlier_prob,
-                                  T=config.T, outlier_size=config.outlier_size)
+            ep = simulate_episode(
+                episode_seed(seed, r),
+                alpha=config.alpha,
+                outlier_prob=config.outlier_prob,
+                T=config.T,
+                outlier_size=config.outlier_size,
+            )
             for m, v in episode_rmse(ep, whitening=config.whitening, methods=config.methods).items():
                 rows.append(dict(run=r, method=m, rmse_x=v, rmse_d=np.nan, failed=False, reason=""))
         return pd.DataFrame(rows)
@@ -496,4 +506,3 @@ def summary(results: Mapping[str, np.ndarray]) -> dict[str, tuple[float, float, 
     """
     quartiles = {m: [float(q) for q in np.percentile(v, [50, 25, 75])] for m, v in results.items()}
     return {m: (med, lo, hi) for m, (med, lo, hi) in quartiles.items()}
-

@@ -111,8 +111,9 @@ def _huber(mu: ca.SX, K: ca.SX) -> tuple[ca.SX, ca.SX]:
     return z, n
 
 
-def _robust(L: ca.SX, S: ca.SX, s: ca.SX, K: ca.SX, whitening: str, ref_diag: ca.SX, rank_rtol: float,
-            l: int) -> dict[str, Any]:
+def _robust(
+    L: ca.SX, S: ca.SX, s: ca.SX, K: ca.SX, whitening: str, ref_diag: ca.SX, rank_rtol: float, l: int
+) -> dict[str, Any]:
     """Algorithm 1, lines 14-15 (:func:`drise_opt.filters.robust.robust_correction`) in SX."""
     f = _psd(S, rank_rtol, ref_diag, vectors=whitening != "cholesky")
     bad = f["min_eig_unit"] < -NEG_RTOL * l
@@ -170,8 +171,19 @@ def _input_estimate(xp: ca.SX, Pp: ca.SX, y: ca.SX, C: ca.SX, R: ca.SX, G: ca.SX
     return M, d, Pd, x_star, P_star, bad
 
 
-def _update(spec: CompiledSpec, xp: ca.SX, Pp: ca.SX, y: ca.SX, C: ca.SX, R: ca.SX, G: ca.SX, tx: ca.SX, tv: ca.SX,
-            K: ca.SX, i_min: ca.SX) -> dict[str, Any]:
+def _update(
+    spec: CompiledSpec,
+    xp: ca.SX,
+    Pp: ca.SX,
+    y: ca.SX,
+    C: ca.SX,
+    R: ca.SX,
+    G: ca.SX,
+    tx: ca.SX,
+    tv: ca.SX,
+    K: ca.SX,
+    i_min: ca.SX,
+) -> dict[str, Any]:
     """The measurement update of ``spec.kind`` in SX; returns the fields of a StepOutput and ``bad``."""
     n, l = spec.n, spec.l
     nan_d = ca.SX(spec.p if spec.kind in ("ISE", "DRISE") else 0, 1)
@@ -181,9 +193,18 @@ def _update(spec: CompiledSpec, xp: ca.SX, Pp: ca.SX, y: ca.SX, C: ca.SX, R: ca.
         Li = sl.tril_inv(sl.chol(C @ PCt + R))
         PCtLi = PCt @ Li.T
         nu = Li @ s
-        return dict(x=xp + PCtLi @ nu, P=sl.symmetrize(Pp - PCtLi @ PCtLi.T), d=nan_d, Pd=ca.SX(0, 0),
-                    innovation=s, normalized_innovation=nu, n_clipped=ca.SX(0), S_rank=ca.SX(l),
-                    S_min_eig=ca.SX(np.nan), bad=ca.SX(0))
+        return dict(
+            x=xp + PCtLi @ nu,
+            P=sl.symmetrize(Pp - PCtLi @ PCtLi.T),
+            d=nan_d,
+            Pd=ca.SX(0, 0),
+            innovation=s,
+            normalized_innovation=nu,
+            n_clipped=ca.SX(0),
+            S_rank=ca.SX(l),
+            S_min_eig=ca.SX(np.nan),
+            bad=ca.SX(0),
+        )
     if spec.kind == "ISE":
         M, d, Pd, x_star, P_star, bad_gain = _input_estimate(xp, Pp, y, C, R, G, n)
         GMR = G @ M @ R
@@ -197,17 +218,36 @@ def _update(spec: CompiledSpec, xp: ca.SX, Pp: ca.SX, y: ca.SX, C: ca.SX, R: ca.
         cross = I_KC @ GMR @ Kg.T
         P = I_KC @ P_star @ I_KC.T + Kg @ R @ Kg.T + cross + cross.T
         nu = _first_rows_of_range(f["whitener"] @ s, f["rank"], l)
-        return dict(x=x_star + Kg @ s, P=sl.symmetrize(P), d=d, Pd=Pd, innovation=s, normalized_innovation=nu,
-                    n_clipped=ca.SX(0), S_rank=f["rank"], S_min_eig=f["min_eig"], bad=bad_gain)
+        return dict(
+            x=x_star + Kg @ s,
+            P=sl.symmetrize(P),
+            d=d,
+            Pd=Pd,
+            innovation=s,
+            normalized_innovation=nu,
+            n_clipped=ca.SX(0),
+            S_rank=f["rank"],
+            S_min_eig=f["min_eig"],
+            bad=bad_gain,
+        )
     if spec.kind == "DRE":
         Sx, Sv = tx * Pp, tv * R
         L = Sx @ C.T
         CSxCt = C @ L
         s = y - C @ xp
         rc = _robust(L, CSxCt + Sv, s, K, spec.whitening, ca.diag(CSxCt + Sv), spec.rank_rtol, l)
-        return dict(x=xp + rc["dx"], P=sl.symmetrize(Sx - i_min * rc["LSpLt"]), d=nan_d, Pd=ca.SX(0, 0),
-                    innovation=s, normalized_innovation=rc["mu"], n_clipped=rc["n_clipped"], S_rank=rc["rank"],
-                    S_min_eig=rc["min_eig"], bad=rc["bad"])
+        return dict(
+            x=xp + rc["dx"],
+            P=sl.symmetrize(Sx - i_min * rc["LSpLt"]),
+            d=nan_d,
+            Pd=ca.SX(0, 0),
+            innovation=s,
+            normalized_innovation=rc["mu"],
+            n_clipped=rc["n_clipped"],
+            S_rank=rc["rank"],
+            S_min_eig=rc["min_eig"],
+            bad=rc["bad"],
+        )
     # DRISE (Algorithm 1, Steps 2-4)
     if spec.form == "consistent":
         P_nom, R_nom, tx_, tv_ = tx * Pp, tv * R, ca.SX(1.0), ca.SX(1.0)
@@ -227,9 +267,18 @@ def _update(spec: CompiledSpec, xp: ca.SX, Pp: ca.SX, y: ca.SX, C: ca.SX, R: ca.
     S = tx_ * (Pi @ CPC @ Pi.T) + tv_ * (Pi @ R_nom @ Pi.T) + (tx_ - tv_) * (FM @ R_nom @ FM.T)
     s = y - C @ x_star
     rc = _robust(L, S, s, K, spec.whitening, ca.diag(tx_ * CPC + tv_ * R_nom), spec.rank_rtol, l)
-    return dict(x=x_star + rc["dx"], P=sl.symmetrize(Sx - i_min * rc["LSpLt"]), d=d, Pd=Pd, innovation=s,
-                normalized_innovation=rc["mu"], n_clipped=rc["n_clipped"] + n_clip_input, S_rank=rc["rank"],
-                S_min_eig=rc["min_eig"], bad=ca.logic_or(rc["bad"], bad_gain))
+    return dict(
+        x=x_star + rc["dx"],
+        P=sl.symmetrize(Sx - i_min * rc["LSpLt"]),
+        d=d,
+        Pd=Pd,
+        innovation=s,
+        normalized_innovation=rc["mu"],
+        n_clipped=rc["n_clipped"] + n_clip_input,
+        S_rank=rc["rank"],
+        S_min_eig=rc["min_eig"],
+        bad=ca.logic_or(rc["bad"], bad_gain),
+    )
 
 
 @lru_cache(maxsize=32)
@@ -272,8 +321,13 @@ def step_function(spec: CompiledSpec) -> ca.Function:
             bad,
         )
     ]
-    return ca.Function(f"{spec.kind.lower()}_step", [x, Pv, y, u, A, Bm, G, Q, C, R, th], outs,
-                       ["x_in", "P_in", "y", "u", "A", "B", "G", "Q", "C", "R", "theta"], list(OUTPUTS))
+    return ca.Function(
+        f"{spec.kind.lower()}_step",
+        [x, Pv, y, u, A, Bm, G, Q, C, R, th],
+        outs,
+        ["x_in", "P_in", "y", "u", "A", "B", "G", "Q", "C", "R", "theta"],
+        list(OUTPUTS),
+    )
 
 
 def _isnan(v: ca.SX) -> ca.SX:
@@ -296,11 +350,36 @@ def run_function(spec: CompiledSpec, N: int) -> ca.Function:
 def _flat_step(spec: CompiledSpec, f: ca.Function) -> ca.Function:
     """The step with the matrices as vectors (what ``mapaccum`` maps over time)."""
     n, l, m, p = spec.n, spec.l, spec.m, spec.p
-    syms = [ca.SX.sym(nm, k) for nm, k in (("x", n), ("P", n * n), ("y", l), ("u", m), ("A", n * n), ("B", n * m),
-                                              ("G", n * p), ("Q", n * n), ("C", l * n), ("R", l * l), ("theta", 4))]
+    syms = [
+        ca.SX.sym(nm, k)
+        for nm, k in (
+            ("x", n),
+            ("P", n * n),
+            ("y", l),
+            ("u", m),
+            ("A", n * n),
+            ("B", n * m),
+            ("G", n * p),
+            ("Q", n * n),
+            ("C", l * n),
+            ("R", l * l),
+            ("theta", 4),
+        )
+    ]
     x, Pv, y, u, A, Bm, G, Q, C, R, th = syms
-    outs = f(x, Pv, y, u, ca.reshape(A, n, n), ca.reshape(Bm, n, m), ca.reshape(G, n, p), ca.reshape(Q, n, n),
-             ca.reshape(C, l, n), ca.reshape(R, l, l), th)
+    outs = f(
+        x,
+        Pv,
+        y,
+        u,
+        ca.reshape(A, n, n),
+        ca.reshape(Bm, n, m),
+        ca.reshape(G, n, p),
+        ca.reshape(Q, n, n),
+        ca.reshape(C, l, n),
+        ca.reshape(R, l, l),
+        th,
+    )
     return ca.Function(f"{spec.kind.lower()}_flat", syms, list(outs))
 
 
@@ -314,8 +393,18 @@ def matrix_rows(stack: np.ndarray | None, shape: tuple[int, int], N: int) -> np.
     return np.reshape(np.swapaxes(stack, -1, -2), (stack.shape[0], size))
 
 
-_SIZES = {"x": "n", "P": "nn", "d": "p", "Pd": "pp", "innovation": "l", "normalized_innovation": "l",
-          "n_clipped": "", "S_rank": "", "S_min_eig": "", "bad": ""}
+_SIZES = {
+    "x": "n",
+    "P": "nn",
+    "d": "p",
+    "Pd": "pp",
+    "innovation": "l",
+    "normalized_innovation": "l",
+    "n_clipped": "",
+    "S_rank": "",
+    "S_min_eig": "",
+    "bad": "",
+}
 
 
 def run_compiled(
@@ -340,9 +429,14 @@ def run_compiled(
     """
     B, N, l = Y.shape
     n, m, p = spec.n, spec.m, spec.p
-    mats = [matrix_rows(H.A, (n, n), N), matrix_rows(H.B if m else None, (n, m), N),
-            matrix_rows(H.G if p else None, (n, p), N), matrix_rows(H.Q, (n, n), N),
-            matrix_rows(H.C, (l, n), N), matrix_rows(H.R, (l, l), N)]
+    mats = [
+        matrix_rows(H.A, (n, n), N),
+        matrix_rows(H.B if m else None, (n, m), N),
+        matrix_rows(H.G if p else None, (n, p), N),
+        matrix_rows(H.Q, (n, n), N),
+        matrix_rows(H.C, (l, n), N),
+        matrix_rows(H.R, (l, l), N),
+    ]
     P0r = np.reshape(np.swapaxes(P0, -1, -2), (P0.shape[0], n * n))
     wanted = [name in keep or name == "bad" for name in OUTPUTS]
     raw = None
@@ -352,8 +446,11 @@ def run_compiled(
         try:
             lib = native_step(repr(spec), step_function(spec))
         except (NumericalError, OSError) as err:  # no usable compiler or cache: CasADi evaluates it
-            warnings.warn(f"the native filter path is unavailable ({err}); using CasADi's evaluation",
-                          RuntimeWarning, stacklevel=3)
+            warnings.warn(
+                f"the native filter path is unavailable ({err}); using CasADi's evaluation",
+                RuntimeWarning,
+                stacklevel=3,
+            )
         else:
             raw = lib.run(x0, P0r, Y, U if m else None, mats, theta, wanted)
     if raw is None:

@@ -107,10 +107,17 @@ class ConstantGains:
             z, n_clipped = huber_clip(_apply(self.W, s), K)
             x = x + _apply(self.Lw, z)
         B = x.shape[0]
-        return StepOutput(x=x, P=self.P, d=_apply(self.M, r), Pd=self.Pd, innovation=s,
-                          normalized_innovation=_apply(self.Wnu, r),
-                          n_clipped=np.broadcast_to(np.asarray(n_clipped + n_pre), (B,)),
-                          S_rank=self.S_rank, S_min_eig=self.S_min_eig)
+        return StepOutput(
+            x=x,
+            P=self.P,
+            d=_apply(self.M, r),
+            Pd=self.Pd,
+            innovation=s,
+            normalized_innovation=_apply(self.Wnu, r),
+            n_clipped=np.broadcast_to(np.asarray(n_clipped + n_pre), (B,)),
+            S_rank=self.S_rank,
+            S_min_eig=self.S_min_eig,
+        )
 
 
 def _apply(M: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -161,8 +168,10 @@ def _robust_parts(
         Lw = L @ W.T
     else:  # cholesky
         if fac.rank < l:
-            raise NumericalError(f'whitening="cholesky" needs a positive definite stationary S, but it has rank '
-                                 f'{fac.rank} < {l}; use whitening="symmetric" or "range"')
+            raise NumericalError(
+                f'whitening="cholesky" needs a positive definite stationary S, but it has rank '
+                f'{fac.rank} < {l}; use whitening="symmetric" or "range"'
+            )
         Lcw = np.linalg.cholesky(symmetrize(fac.pinv()))
         W, Lw = Lcw.T, L @ Lcw
     return K0, Pi, W, Lw, Lc
@@ -183,8 +192,17 @@ def _gains_of(est: Any, sol: SteadyStateSolution, params: dict[str, Any]) -> dic
     Sig = np.asarray(out.innovation).T
     Wnu = np.asarray(out.normalized_innovation).T
     g: dict[str, Any] = dict(
-        K0=sol.gain, M=sol.input_gain, Pi=Sig, Wnu=Wnu, W=None, Lw=None, Lc=None, Lci=None, P=sol.P,
-        Pd=sol.Pd if p else np.zeros((0, 0)), S_rank=np.asarray(np.asarray(out.S_rank).reshape(-1)[0]),
+        K0=sol.gain,
+        M=sol.input_gain,
+        Pi=Sig,
+        Wnu=Wnu,
+        W=None,
+        Lw=None,
+        Lc=None,
+        Lci=None,
+        P=sol.P,
+        Pd=sol.Pd if p else np.zeros((0, 0)),
+        S_rank=np.asarray(np.asarray(out.S_rank).reshape(-1)[0]),
         S_min_eig=np.asarray(np.asarray(out.S_min_eig, dtype=float).reshape(-1)[0]),
     )
     if np.isfinite(params.get("K", np.inf)):
@@ -200,8 +218,7 @@ def _gains_of(est: Any, sol: SteadyStateSolution, params: dict[str, Any]) -> dic
 
 
 def _stack(gs: list[dict[str, Any]]) -> ConstantGains:
-    parts: dict[str, Any] = {k: (None if gs[0][k] is None else np.stack([np.asarray(g[k]) for g in gs]))
-                             for k in gs[0]}
+    parts: dict[str, Any] = {k: (None if gs[0][k] is None else np.stack([np.asarray(g[k]) for g in gs])) for k in gs[0]}
     return ConstantGains(**parts)
 
 
@@ -211,14 +228,23 @@ class _Kernel:
     def __init__(self, gains: ConstantGains, base: FilterKernel, l: int) -> None:
         self.gains, self.base, self.l = gains, base, l
 
-    def update(self, x_pred: np.ndarray, P_pred: np.ndarray, y: np.ndarray, m: StepMatrices, *, _trial: Any = None,
-               **base_params: Any) -> StepOutput:
+    def update(
+        self,
+        x_pred: np.ndarray,
+        P_pred: np.ndarray,
+        y: np.ndarray,
+        m: StepMatrices,
+        *,
+        _trial: Any = None,
+        **base_params: Any,
+    ) -> StepOutput:
         if y.shape[-1] < self.l:
             return self.base.update(x_pred, P_pred, y, m, **base_params)
         return self.gains.take(_trial).step(x_pred, y, m.C[0], base_params.get("K", np.inf))
 
-    def no_update(self, x_pred: np.ndarray, P_pred: np.ndarray, *, _trial: Any = None,
-                  **base_params: Any) -> tuple[np.ndarray, np.ndarray]:
+    def no_update(
+        self, x_pred: np.ndarray, P_pred: np.ndarray, *, _trial: Any = None, **base_params: Any
+    ) -> tuple[np.ndarray, np.ndarray]:
         return self.base.no_update(x_pred, P_pred, **base_params)
 
 
@@ -251,12 +277,21 @@ class SteadyState(Estimator):
     0.618034
     """
 
-    def __init__(self, estimator: Estimator, *, stability: str = "raise", solver: str = "auto",
-                 tol: float | None = None, max_iter: int = SS_MAX_ITER) -> None:
+    def __init__(
+        self,
+        estimator: Estimator,
+        *,
+        stability: str = "raise",
+        solver: str = "auto",
+        tol: float | None = None,
+        max_iter: int = SS_MAX_ITER,
+    ) -> None:
         if not isinstance(estimator, Estimator) or not hasattr(estimator, "system"):
-            raise TypeError(f"estimator must be a drise_opt estimator on an LTVSystem (the extended filters "
-                            f"re-linearise along the trajectory and have no steady state), got "
-                            f"{type(estimator).__name__}")
+            raise TypeError(
+                f"estimator must be a drise_opt estimator on an LTVSystem (the extended filters "
+                f"re-linearise along the trajectory and have no steady state), got "
+                f"{type(estimator).__name__}"
+            )
         if stability not in STABILITY_POLICIES:
             raise ParameterRangeError(f"stability must be one of {STABILITY_POLICIES}, got {stability!r}")
         super().__init__(estimator.system, estimator.x0, estimator.P0)
@@ -288,12 +323,15 @@ class SteadyState(Estimator):
     def _check_stability(self, sol: SteadyStateSolution, trial: int | None) -> None:
         what = ""
         if not sol.is_schur:
-            what = (f"the stationary error dynamics (I - K C) A have spectral radius {sol.spectral_radius:.6g} "
-                    f"(not Schur)")
+            what = (
+                f"the stationary error dynamics (I - K C) A have spectral radius {sol.spectral_radius:.6g} (not Schur)"
+            )
         elif not sol.saturation_is_stable:
-            what = (f"the dynamics the saturated (clipped) correction leaves have spectral radius "
-                    f"{sol.saturated_radius:.6g} > 1: one outlier that saturates psi is never recovered from "
-                    f"(papers/derivations/clipped_drise_stability.md)")
+            what = (
+                f"the dynamics the saturated (clipped) correction leaves have spectral radius "
+                f"{sol.saturated_radius:.6g} > 1: one outlier that saturates psi is never recovered from "
+                f"(papers/derivations/clipped_drise_stability.md)"
+            )
         if not what:
             return
         at = "" if trial is None else f" (trial {trial})"
@@ -308,8 +346,16 @@ class SteadyState(Estimator):
         return self.estimator.p
 
     # -- running -----------------------------------------------------------------------------
-    def run(self, Y: np.ndarray, U: np.ndarray | None = None, *, keep: Sequence[str] | None = None,
-            on_failure: str | None = None, progress: bool = False, backend: str = "auto") -> EstimationResult:
+    def run(
+        self,
+        Y: np.ndarray,
+        U: np.ndarray | None = None,
+        *,
+        keep: Sequence[str] | None = None,
+        on_failure: str | None = None,
+        progress: bool = False,
+        backend: str = "auto",
+    ) -> EstimationResult:
         """Filter whole records with the constant gains (as :meth:`Estimator.run`).
 
         Parameters
@@ -329,8 +375,9 @@ class SteadyState(Estimator):
             return self._run_constant(r.Y, r.U, np.array(r.x0), r.keep, r.on_failure == "record", r.batched)
         return self._run_engine(r, progress)
 
-    def _run_constant(self, Y: np.ndarray, U: np.ndarray | None, x0: np.ndarray, keep: Sequence[str],
-                      record: bool, batched: bool) -> EstimationResult:
+    def _run_constant(
+        self, Y: np.ndarray, U: np.ndarray | None, x0: np.ndarray, keep: Sequence[str], record: bool, batched: bool
+    ) -> EstimationResult:
         H = self.system.matrices_at(1)
         A, Bm, C = H.A, H.B, H.C
         B, N, _ = Y.shape
@@ -401,8 +448,17 @@ class SteadyState(Estimator):
         with np.errstate(over="ignore", invalid="ignore"):  # a diverged trial is reported, not warned about
             return self._assemble(X, x0, Y, U, keep, record, batched, H)
 
-    def _assemble(self, X: np.ndarray, x0: np.ndarray, Y: np.ndarray, U: np.ndarray | None, keep: Sequence[str],
-                  record: bool, batched: bool, H: Any) -> EstimationResult:
+    def _assemble(
+        self,
+        X: np.ndarray,
+        x0: np.ndarray,
+        Y: np.ndarray,
+        U: np.ndarray | None,
+        keep: Sequence[str],
+        record: bool,
+        batched: bool,
+        H: Any,
+    ) -> EstimationResult:
         B, N, _ = X.shape
         failed_step = np.full(B, -1)
         failure = np.full(B, "", dtype=object)
@@ -410,8 +466,10 @@ class SteadyState(Estimator):
         if bad.any():
             for b in np.flatnonzero(bad.any(axis=1)):
                 i = int(np.argmax(bad[b]))
-                err = NumericalError("the estimate diverged: x_hat is not finite (overflow; is the system detectable, "
-                                     "and the input observable?)")
+                err = NumericalError(
+                    "the estimate diverged: x_hat is not finite (overflow; is the system detectable, "
+                    "and the input observable?)"
+                )
                 if not record:
                     new = at_step(err, i + 1)
                     if batched:
@@ -454,7 +512,7 @@ class SteadyState(Estimator):
                 if bad.any():
                     arr = np.array(arr, dtype=float if name != "S_rank" else int)
                     for b in np.flatnonzero(failed_step > 0):
-                        arr[b, failed_step[b] - 1:] = 0 if name == "S_rank" else np.nan
+                        arr[b, failed_step[b] - 1 :] = 0 if name == "S_rank" else np.nan
                 fields[name] = arr
         for name in RESULT_FIELDS:
             a = fields[name]
@@ -466,7 +524,7 @@ class SteadyState(Estimator):
             if name not in ("P", "Pd", "S_rank", "S_min_eig") and bad.any():
                 a = np.array(a, dtype=float if name != "n_clipped" else int)
                 for b in np.flatnonzero(failed_step > 0):
-                    a[b, failed_step[b] - 1:] = 0 if name == "n_clipped" else np.nan
+                    a[b, failed_step[b] - 1 :] = 0 if name == "n_clipped" else np.nan
                 fields[name] = a
             if fields[name].flags.writeable:
                 fields[name].setflags(write=False)

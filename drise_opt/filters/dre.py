@@ -69,5 +69,12 @@ def dre_update(
     rc = robust_correction(L, S, s, K, whitening, scale=scale, rank_rtol=rank_rtol)
     x = x_pred + rc.dx  # line 14
     P = symmetrize(Sx - col(i_min) * rc.L_Sp_Lt)  # line 15
-    return StepOutput(x=x, P=P, innovation=s, normalized_innovation=rc.mu, n_clipped=rc.n_clipped,
-                      S_rank=rc.rank, S_min_eig=rc.min_eig)
+    return StepOutput(
+        x=x,
+        P=P,
+        innovation=s,
+        normalized_innovation=rc.mu,
+        n_clipped=rc.n_clipped,
+        S_rank=rc.rank,
+        S_min_eig=rc.min_eig,
+    )

@@ -117,19 +117,26 @@ def drise_update(
     def hint(i: int) -> str:
         t2x, t2v = _at(theta2x, i), _at(theta2v, i)
         return f"; with form={form!r}, theta2^x = {t2x:g} and theta2^v = {t2v:g} " + (
-            "S_k is indefinite whenever theta2^x < theta2^v: use form='consistent' "
-            "(or theta2^x >= theta2^v)"
+            "S_k is indefinite whenever theta2^x < theta2^v: use form='consistent' (or theta2^x >= theta2^v)"
             if form == "paper"
             else "this indicates numerical trouble (S_k should be PSD in the consistent form)"
         )
 
     ref = np.diagonal(tx * CPC + tv * R_nom, axis1=-2, axis2=-1)  # the diagonal of S's ingredients
-    rc = robust_correction(L, S, s, K, whitening, scale=scale, rank_rtol=rank_rtol, indefinite_hint=hint,
-                           ref_diag=ref)
+    rc = robust_correction(L, S, s, K, whitening, scale=scale, rank_rtol=rank_rtol, indefinite_hint=hint, ref_diag=ref)
     x = ie.x_star + rc.dx  # line 14
     P = symmetrize(Sx - col(i_min) * rc.L_Sp_Lt)  # line 15
-    return StepOutput(x=x, P=P, d=ie.d, Pd=ie.Pd, innovation=s, normalized_innovation=rc.mu,
-                      n_clipped=rc.n_clipped + n_clip_input, S_rank=rc.rank, S_min_eig=rc.min_eig)
+    return StepOutput(
+        x=x,
+        P=P,
+        d=ie.d,
+        Pd=ie.Pd,
+        innovation=s,
+        normalized_innovation=rc.mu,
+        n_clipped=rc.n_clipped + n_clip_input,
+        S_rank=rc.rank,
+        S_min_eig=rc.min_eig,
+    )
 
 
 def _at(v: Any, i: int) -> float:

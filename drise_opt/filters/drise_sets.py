@@ -100,9 +100,16 @@ def _finish(
     r = z.shape[-1]
     nu = np.full(s.shape, np.nan)
     nu[:, :r] = mv(chol_inv(Szz_lf, "the least-favourable innovation covariance Sigma*_zz"), z)
-    return StepOutput(x=x, P=symmetrize(post), d=ie.d, Pd=ie.Pd, innovation=s, normalized_innovation=nu,
-                      S_rank=np.full(Szz_lf.shape[0], r),
-                      S_min_eig=np.linalg.eigvalsh(Szz_lf)[:, 0] if r else np.full(Szz_lf.shape[0], np.nan))
+    return StepOutput(
+        x=x,
+        P=symmetrize(post),
+        d=ie.d,
+        Pd=ie.Pd,
+        innovation=s,
+        normalized_innovation=nu,
+        S_rank=np.full(Szz_lf.shape[0], r),
+        S_min_eig=np.linalg.eigvalsh(Szz_lf)[:, 0] if r else np.full(Szz_lf.shape[0], np.nan),
+    )
 
 
 def _at(a: np.ndarray, b: int) -> np.ndarray:
@@ -209,25 +216,34 @@ def kl_drise_update(
     Szz_v = symmetrize(Szz + mT(CU) @ dV @ CU)
     if Szz_v.shape[-1] == 0:  # l = p: s = 0 carries nothing beyond the input estimate
         Bs = max(V.shape[0], U.shape[0])
-        return _finish(ie, np.broadcast_to(U, (Bs,) + U.shape[1:]), s, np.zeros((Bs, V.shape[-1], 0)),
-                       np.broadcast_to(V, (Bs,) + V.shape[1:]), np.zeros((Bs, 0, 0)))
+        return _finish(
+            ie,
+            np.broadcast_to(U, (Bs,) + U.shape[1:]),
+            s,
+            np.zeros((Bs, V.shape[-1], 0)),
+            np.broadcast_to(V, (Bs,) + V.shape[1:]),
+            np.zeros((Bs, 0, 0)),
+        )
     Lc = np.linalg.cholesky(Szz_v)
     W = np.linalg.solve(Lc, mT(LU_v))  # Lc^{-1} E[z e*^T]
     gain_z = mT(np.linalg.solve(mT(Lc), W))
     post = V - mT(W) @ W
     Bs = max(post.shape[0], U.shape[0])
-    return _finish(ie, np.broadcast_to(U, (Bs,) + U.shape[1:]), s, gain_z, post,
-                   np.broadcast_to(Szz_v, (Bs,) + Szz_v.shape[1:]))
+    return _finish(
+        ie, np.broadcast_to(U, (Bs,) + U.shape[1:]), s, gain_z, post, np.broadcast_to(Szz_v, (Bs,) + Szz_v.shape[1:])
+    )
 
 
-def _drise_wasserstein_no_update(x_pred: np.ndarray, P_pred: np.ndarray, *, radius: Any,
-                                 **_: Any) -> tuple[np.ndarray, np.ndarray]:
+def _drise_wasserstein_no_update(
+    x_pred: np.ndarray, P_pred: np.ndarray, *, radius: Any, **_: Any
+) -> tuple[np.ndarray, np.ndarray]:
     """No usable row: ``x^-`` and the largest-trace member of the Gelbrich ball around ``P^-``."""
     return _wasserstein_no_update(x_pred, P_pred, radius=radius)
 
 
-def _drise_kl_no_update(x_pred: np.ndarray, P_pred: np.ndarray, *, tolerance: Any,
-                        **_: Any) -> tuple[np.ndarray, np.ndarray]:
+def _drise_kl_no_update(
+    x_pred: np.ndarray, P_pred: np.ndarray, *, tolerance: Any, **_: Any
+) -> tuple[np.ndarray, np.ndarray]:
     """No usable row: ``x^-`` and the KL-tilted ``P^-``."""
     return _kl_no_update(x_pred, P_pred, tolerance=tolerance)
 

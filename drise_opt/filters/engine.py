@@ -68,9 +68,9 @@ class Predictor(Protocol):
     advances it after the update.
     """
 
-    def __call__(self, x: np.ndarray, P: np.ndarray, aux: Any, i: int, y: np.ndarray,
-                 u: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, StepMatrices, np.ndarray,
-                                                dict[int, Exception]]: ...
+    def __call__(
+        self, x: np.ndarray, P: np.ndarray, aux: Any, i: int, y: np.ndarray, u: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, StepMatrices, np.ndarray, dict[int, Exception]]: ...
 
     def finish(self, aux: Any, out: StepOutput) -> tuple[Any, StepOutput]: ...
 
@@ -85,12 +85,18 @@ class LinearPredictor:
     def _at(self, i: int) -> StepMatrices:
         H = self.H
         sl = slice(i, i + 1)
-        return StepMatrices(A=H.A[sl], Q=H.Q[sl], C=H.C[sl], R=H.R[sl],
-                            B=None if H.B is None else H.B[sl], G=None if H.G is None else H.G[sl])
+        return StepMatrices(
+            A=H.A[sl],
+            Q=H.Q[sl],
+            C=H.C[sl],
+            R=H.R[sl],
+            B=None if H.B is None else H.B[sl],
+            G=None if H.G is None else H.G[sl],
+        )
 
-    def __call__(self, x: np.ndarray, P: np.ndarray, aux: Any, i: int, y: np.ndarray,
-                 u: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, StepMatrices, np.ndarray,
-                                                dict[int, Exception]]:
+    def __call__(
+        self, x: np.ndarray, P: np.ndarray, aux: Any, i: int, y: np.ndarray, u: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, StepMatrices, np.ndarray, dict[int, Exception]]:
         m = self._fixed if self._fixed is not None else self._at(i)
         x_pred, P_pred = predict(x, P, m, u)
         return x_pred, P_pred, m, y, {}
@@ -129,23 +135,50 @@ def _full(out: StepOutput, Bg: int, l: int, p: int, rows: np.ndarray | None) -> 
     n_clipped = np.broadcast_to(np.asarray(out.n_clipped, dtype=int), (Bg,))
     S_rank = np.asarray(out.S_rank, dtype=int).reshape(-1)
     S_min_eig = np.asarray(out.S_min_eig, dtype=float).reshape(-1)
-    return StepOutput(x=out.x, P=out.P, d=d, Pd=Pd, innovation=s, normalized_innovation=nu,
-                      n_clipped=n_clipped, S_rank=S_rank, S_min_eig=S_min_eig)
+    return StepOutput(
+        x=out.x,
+        P=out.P,
+        d=d,
+        Pd=Pd,
+        innovation=s,
+        normalized_innovation=nu,
+        n_clipped=n_clipped,
+        S_rank=S_rank,
+        S_min_eig=S_min_eig,
+    )
 
 
-def _no_update_output(kernel: FilterKernel, xp: np.ndarray, Pp: np.ndarray, params: dict[str, Any], Bg: int, l: int,
-                      p: int) -> StepOutput:
+def _no_update_output(
+    kernel: FilterKernel, xp: np.ndarray, Pp: np.ndarray, params: dict[str, Any], Bg: int, l: int, p: int
+) -> StepOutput:
     x, P = kernel.no_update(xp, Pp, **params)
     nan = np.full((Bg, l), np.nan)
     d = np.full((Bg, p), np.nan) if kernel.uses_input else np.zeros((Bg, 0))
     Pd = np.full((1, p, p), np.nan) if kernel.uses_input else np.zeros((1, 0, 0))
-    return StepOutput(x=x, P=P, d=d, Pd=Pd, innovation=nan, normalized_innovation=nan.copy(),
-                      n_clipped=np.zeros(Bg, dtype=int), S_rank=np.zeros(1, dtype=int),
-                      S_min_eig=np.full(1, np.nan))
+    return StepOutput(
+        x=x,
+        P=P,
+        d=d,
+        Pd=Pd,
+        innovation=nan,
+        normalized_innovation=nan.copy(),
+        n_clipped=np.zeros(Bg, dtype=int),
+        S_rank=np.zeros(1, dtype=int),
+        S_min_eig=np.full(1, np.nan),
+    )
 
 
-def _group_update(kernel: FilterKernel, xp: np.ndarray, Pp: np.ndarray, y: np.ndarray, m: StepMatrices,
-                  params: dict[str, Any], rows: np.ndarray | None, l: int, p: int) -> StepOutput:
+def _group_update(
+    kernel: FilterKernel,
+    xp: np.ndarray,
+    Pp: np.ndarray,
+    y: np.ndarray,
+    m: StepMatrices,
+    params: dict[str, Any],
+    rows: np.ndarray | None,
+    l: int,
+    p: int,
+) -> StepOutput:
     """The update of trials that share their observed ``rows`` (``None``: all rows)."""
     Bg = xp.shape[0]
     if rows is not None:
@@ -161,8 +194,9 @@ def _group_update(kernel: FilterKernel, xp: np.ndarray, Pp: np.ndarray, y: np.nd
                 return _no_update_output(kernel, xp, Pp, params, Bg, l, p)
             if not ok.all():  # per-trial linearisations: some trials keep the rank, some do not
                 good, bad = np.flatnonzero(ok), np.flatnonzero(~ok)
-                upd = kernel.update(xp[good], _take(Pp, good), y[good], _take_matrices(m, good),
-                                    **_take_params(params, good))
+                upd = kernel.update(
+                    xp[good], _take(Pp, good), y[good], _take_matrices(m, good), **_take_params(params, good)
+                )
                 skip = _no_update_output(kernel, xp[bad], _take(Pp, bad), _take_params(params, bad), len(bad), l, p)
                 return _assemble([(good, _full(upd, len(good), l, p, rows)), (bad, skip)], Bg)
     out = kernel.update(xp, Pp, y, m, **params)
@@ -227,13 +261,28 @@ def advance(
     raises, its message prefixed by the time step and, in a batch, the trial).
     """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # checked below: non-finite is a failure
-        return _advance(kernel, predictor, x, P, aux, i, y, u, params, l=l, p=p, missing=missing, record=record,
-                        trial_ids=trial_ids)
+        return _advance(
+            kernel, predictor, x, P, aux, i, y, u, params, l=l, p=p, missing=missing, record=record, trial_ids=trial_ids
+        )
 
 
-def _advance(kernel: FilterKernel, predictor: Predictor, x: np.ndarray, P: np.ndarray, aux: Any, i: int, y: np.ndarray,
-             u: np.ndarray | None, params: dict[str, Any], *, l: int, p: int, missing: bool, record: bool,
-             trial_ids: np.ndarray | None) -> tuple[StepOutput, Any, dict[int, str]]:
+def _advance(
+    kernel: FilterKernel,
+    predictor: Predictor,
+    x: np.ndarray,
+    P: np.ndarray,
+    aux: Any,
+    i: int,
+    y: np.ndarray,
+    u: np.ndarray | None,
+    params: dict[str, Any],
+    *,
+    l: int,
+    p: int,
+    missing: bool,
+    record: bool,
+    trial_ids: np.ndarray | None,
+) -> tuple[StepOutput, Any, dict[int, str]]:
     B = x.shape[0]
     k = i + 1
 
@@ -259,14 +308,20 @@ def _advance(kernel: FilterKernel, predictor: Predictor, x: np.ndarray, P: np.nd
     def update_group(idx: np.ndarray, rows: np.ndarray | None) -> StepOutput:
         whole = len(idx) == B
         sel = None if whole else idx
-        args = (xp if whole else xp[idx], _take(Pp, sel), y if whole else y[idx], _take_matrices(m, sel),
-                _take_params(params, sel))
+        args = (
+            xp if whole else xp[idx],
+            _take(Pp, sel),
+            y if whole else y[idx],
+            _take_matrices(m, sel),
+            _take_params(params, sel),
+        )
         try:
             return _checked(lambda: _group_update(kernel, *args, rows, l, p))
         except NumericalError as err:
             if len(idx) > 1:  # isolate the failing trial(s): one at a time
-                return _assemble([(np.array([t]), update_group(np.array([j]), rows)) for t, j in enumerate(idx)],
-                                 len(idx))
+                return _assemble(
+                    [(np.array([t]), update_group(np.array([j]), rows)) for t, j in enumerate(idx)], len(idx)
+                )
             if not record:
                 raise _with_prefix(err, k, label(int(idx[0]))) from err
             failures[int(idx[0])] = f"{type(err).__name__}: {err}"
@@ -312,10 +367,17 @@ def _with_prefix(err: NumericalError, k: int, trial: str) -> NumericalError:
 def _nan_output(kernel: FilterKernel, xp: np.ndarray, Bg: int, l: int, p: int) -> StepOutput:
     nan = np.full((Bg, l), np.nan)
     n = xp.shape[-1]
-    return StepOutput(x=np.full((Bg, n), np.nan), P=np.full((Bg, n, n), np.nan), d=np.full((Bg, p), np.nan),
-                      Pd=np.full((Bg, p, p), np.nan), innovation=nan, normalized_innovation=nan.copy(),
-                      n_clipped=np.zeros(Bg, dtype=int), S_rank=np.zeros(Bg, dtype=int),
-                      S_min_eig=np.full(Bg, np.nan))
+    return StepOutput(
+        x=np.full((Bg, n), np.nan),
+        P=np.full((Bg, n, n), np.nan),
+        d=np.full((Bg, p), np.nan),
+        Pd=np.full((Bg, p, p), np.nan),
+        innovation=nan,
+        normalized_innovation=nan.copy(),
+        n_clipped=np.zeros(Bg, dtype=int),
+        S_rank=np.zeros(Bg, dtype=int),
+        S_min_eig=np.full(Bg, np.nan),
+    )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -324,8 +386,17 @@ class _Store:
 
     def __init__(self, B: int, N: int, n: int, l: int, p: int, keep: Sequence[str]) -> None:
         self.B, self.N = B, N
-        shapes = {"x": (n,), "P": (n, n), "d": (p,), "Pd": (p, p), "innovation": (l,),
-                  "normalized_innovation": (l,), "n_clipped": (), "S_rank": (), "S_min_eig": ()}
+        shapes = {
+            "x": (n,),
+            "P": (n, n),
+            "d": (p,),
+            "Pd": (p, p),
+            "innovation": (l,),
+            "normalized_innovation": (l,),
+            "n_clipped": (),
+            "S_rank": (),
+            "S_min_eig": (),
+        }
         self.keep = tuple(keep)
         self.arrays: dict[str, np.ndarray] = {}
         self.shared: dict[str, bool] = {}
@@ -438,9 +509,22 @@ def run_batch(
         all_active = active.size == B
         y = Y[:, i] if all_active else Y[active, i]
         u = None if U is None else (U[:, i] if all_active else U[active, i])
-        out, aux, fails = advance(kernel, predictor, x, P, aux, i, y, u, prm, l=l, p=p, missing=bool(missing_at[i]),
-                                  record=record,
-                                  trial_ids=(active if trial_ids is None else trial_ids[active]) if batched else None)
+        out, aux, fails = advance(
+            kernel,
+            predictor,
+            x,
+            P,
+            aux,
+            i,
+            y,
+            u,
+            prm,
+            l=l,
+            p=p,
+            missing=bool(missing_at[i]),
+            record=record,
+            trial_ids=(active if trial_ids is None else trial_ids[active]) if batched else None,
+        )
         if fails:
             store.unshare_all(i)
         store.put(i, active, all_active, out)

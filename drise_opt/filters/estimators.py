@@ -150,8 +150,9 @@ class Estimator(FilterState):
     @property
     def batch_size(self) -> int | None:
         """Number of trials of a batched estimator (from ``x0``, ``P0`` or per-trial parameters), else ``None``."""
-        sizes = {a.shape[0] for a, batched in ((self._x0b, self.x0.ndim == 2), (self._P0b, self.P0.ndim == 3))
-                 if batched}
+        sizes = {
+            a.shape[0] for a, batched in ((self._x0b, self.x0.ndim == 2), (self._P0b, self.P0.ndim == 3)) if batched
+        }
         pb = batch_size_of(*self._params.values()) if self._params else None
         if pb is not None:
             sizes.add(pb)
@@ -204,8 +205,7 @@ class Estimator(FilterState):
         if U is None:
             if self._has_known_input and m:
                 raise DimensionError(
-                    f"{name} is required: the system has a known-input matrix B with m = {m} "
-                    f"(expected shape {shape})"
+                    f"{name} is required: the system has a known-input matrix B with m = {m} (expected shape {shape})"
                 )
             return None
         if not self._has_known_input:
@@ -283,9 +283,22 @@ class Estimator(FilterState):
         record = on_failure == "record"
         alive = np.flatnonzero(self._failed_step < 0)
         if alive.size == B:
-            out, aux, fails = advance(self._kernel, pred, self._x, self._P, self._aux, 0, yb, ub, self._params,
-                                      l=l, p=self.p, missing=bool(np.isnan(yb).any()), record=record,
-                                      trial_ids=np.arange(B) if self._batched else None)
+            out, aux, fails = advance(
+                self._kernel,
+                pred,
+                self._x,
+                self._P,
+                self._aux,
+                0,
+                yb,
+                ub,
+                self._params,
+                l=l,
+                p=self.p,
+                missing=bool(np.isnan(yb).any()),
+                record=record,
+                trial_ids=np.arange(B) if self._batched else None,
+            )
         else:  # only with "record": the failed trials are skipped
             out, aux, fails = self._step_alive(pred, alive, yb, ub, l)
         for j, reason in fails.items():
@@ -296,8 +309,9 @@ class Estimator(FilterState):
             return out
         return StepOutput(*(np.asarray(v)[0] for v in out))
 
-    def _step_alive(self, pred: Predictor, alive: np.ndarray, yb: np.ndarray, ub: np.ndarray | None,
-                    l: int) -> tuple[StepOutput, Any, dict[int, str]]:
+    def _step_alive(
+        self, pred: Predictor, alive: np.ndarray, yb: np.ndarray, ub: np.ndarray | None, l: int
+    ) -> tuple[StepOutput, Any, dict[int, str]]:
         """One step of the trials ``alive`` only; the others get NaN outputs (``on_failure="record"``)."""
         B = self._x.shape[0]
 
@@ -414,9 +428,22 @@ class Estimator(FilterState):
 
     def _run_engine(self, r: _RunInputs, progress: bool) -> EstimationResult:
         """A whole-record run on the shared numpy engine (:func:`~drise_opt.filters.engine.run_batch`)."""
-        return run_batch(self._kernel, self._predictor(r.Y.shape[1]), r.x0, self._P0b, r.Y, r.U, self._params,
-                         method=self.method, p=self.p, keep=r.keep, on_failure=r.on_failure, progress=progress,
-                         aux0=self._aux0(r.B), batched=r.batched)
+        return run_batch(
+            self._kernel,
+            self._predictor(r.Y.shape[1]),
+            r.x0,
+            self._P0b,
+            r.Y,
+            r.U,
+            self._params,
+            method=self.method,
+            p=self.p,
+            keep=r.keep,
+            on_failure=r.on_failure,
+            progress=progress,
+            aux0=self._aux0(r.B),
+            batched=r.batched,
+        )
 
     # -- the compiled path ---------------------------------------------------------------------
     def compiled_spec(self) -> Any:
@@ -466,19 +493,31 @@ class Estimator(FilterState):
 
     def _theta(self, B: int) -> np.ndarray:
         prm = self._params
-        cols = [np.broadcast_to(np.asarray(prm.get(k, d), dtype=float), (B,))
-                for k, d in (("theta2x", 1.0), ("theta2v", 1.0), ("K", np.inf), ("i_min", 1.0))]
+        cols = [
+            np.broadcast_to(np.asarray(prm.get(k, d), dtype=float), (B,))
+            for k, d in (("theta2x", 1.0), ("theta2v", 1.0), ("K", np.inf), ("i_min", 1.0))
+        ]
         theta = np.stack(cols, axis=1)
         return theta[:1] if all(np.ndim(prm.get(k, 0.0)) == 0 for k in ("theta2x", "theta2v", "K", "i_min")) else theta
 
-    def _run_compiled(self, Y: np.ndarray, U: np.ndarray | None, x0: np.ndarray, keep: Sequence[str],
-                      on_failure: str, batched: bool) -> EstimationResult:
+    def _run_compiled(
+        self, Y: np.ndarray, U: np.ndarray | None, x0: np.ndarray, keep: Sequence[str], on_failure: str, batched: bool
+    ) -> EstimationResult:
         from .compiled import run_compiled
         from .native import native_available
 
         B, N, _ = Y.shape
-        out = run_compiled(self.compiled_spec(), self.system.horizon(0, N), np.ascontiguousarray(x0), self._P0b,
-                           Y, U, self._theta(B), native=native_available(), keep=keep)
+        out = run_compiled(
+            self.compiled_spec(),
+            self.system.horizon(0, N),
+            np.ascontiguousarray(x0),
+            self._P0b,
+            Y,
+            U,
+            self._theta(B),
+            native=native_available(),
+            keep=keep,
+        )
         bad = out.pop("bad").any(axis=1)
         fields: dict[str, Any] = {name: out.get(name) for name in RESULT_FIELDS}
         failed_step = np.full(B, -1)
@@ -486,9 +525,22 @@ class Estimator(FilterState):
         if bad.any():  # the numpy path redoes these trials and reports them as it always does
             idx = np.flatnonzero(bad)
             sub = self._subset(idx)
-            redo = run_batch(sub._kernel, sub._predictor(N), x0[idx], _rows(self._P0b, idx), Y[idx],
-                             None if U is None else U[idx], sub._params, method=self.method, p=self.p, keep=keep,
-                             on_failure=on_failure, aux0=None, batched=True, trial_ids=idx)
+            redo = run_batch(
+                sub._kernel,
+                sub._predictor(N),
+                x0[idx],
+                _rows(self._P0b, idx),
+                Y[idx],
+                None if U is None else U[idx],
+                sub._params,
+                method=self.method,
+                p=self.p,
+                keep=keep,
+                on_failure=on_failure,
+                aux0=None,
+                batched=True,
+                trial_ids=idx,
+            )
             for name in RESULT_FIELDS:
                 if fields[name] is not None:
                     fields[name][idx] = getattr(redo, name)
@@ -752,8 +804,9 @@ class DRISE(Estimator):
     ) -> None:
         super().__init__(system, x0, P0)
         if _is_distance_set(state_set):
-            self._init_distance_set(state_set, noise_set, contamination, whitening, form, rank_rtol, clip_input,
-                                    tol, max_iter)
+            self._init_distance_set(
+                state_set, noise_set, contamination, whitening, form, rank_rtol, clip_input, tol, max_iter
+            )
             return
         opts = robust_options(state_set, noise_set, contamination, whitening, rank_rtol)
         if not isinstance(clip_input, bool):
@@ -772,9 +825,18 @@ class DRISE(Estimator):
     def p(self) -> int:
         return self.system.p
 
-    def _init_distance_set(self, state_set: WassersteinSet | KLSet, noise_set: MomentSet, contamination: Contamination,
-                           whitening: str, form: str, rank_rtol: float, clip_input: bool, tol: float,
-                           max_iter: int) -> None:
+    def _init_distance_set(
+        self,
+        state_set: WassersteinSet | KLSet,
+        noise_set: MomentSet,
+        contamination: Contamination,
+        whitening: str,
+        form: str,
+        rank_rtol: float,
+        clip_input: bool,
+        tol: float,
+        max_iter: int,
+    ) -> None:
         """Wasserstein-DRISE / KL-DRISE (:mod:`drise_opt.filters.drise_sets`): Steps 1-3, then the set's update."""
         from ..ambiguity.wasserstein import WassersteinSet
         from .drise_sets import KL_DRISE_KERNEL, WASSERSTEIN_DRISE_KERNEL, check_fw_options
@@ -792,7 +854,8 @@ class DRISE(Estimator):
             if v != default:
                 raise ParameterRangeError(
                     f"{name} must keep its default with state_set={what}: the {what} update is the robust "
-                    f"update of the joint of (e*, s) and has no separate noise set, clipping or form")
+                    f"update of the joint of (e*, s) and has no separate noise set, clipping or form"
+                )
         check_rank_rtol(rank_rtol)
         self.state_set, self.noise_set, self.contamination = state_set, noise_set, contamination
         self.whitening, self.form, self.clip_input = whitening, form, clip_input
@@ -803,8 +866,10 @@ class DRISE(Estimator):
             if self.system.has_unknown_input:
                 self._kernel, self._params = WASSERSTEIN_DRISE_KERNEL, dict(params, rank_rtol=rank_rtol)
             else:  # the Wasserstein Kalman filter's kernel (radius as there, Frank-Wolfe)
-                self._kernel, self._params = WASSERSTEIN_KERNEL, dict(params, algorithm="frank-wolfe", sdp=None,
-                                                                      sdp_form="sqrt")
+                self._kernel, self._params = (
+                    WASSERSTEIN_KERNEL,
+                    dict(params, algorithm="frank-wolfe", sdp=None, sdp_form="sqrt"),
+                )
         else:
             self.method = "KL-DRISE"
             params = dict(tolerance=state_set.tolerance)

@@ -94,9 +94,9 @@ class ExtendedPredictor:
         self.uses_input, self.track_input = est.uses_input, est._track_input
         self.k0 = k0
 
-    def __call__(self, x: np.ndarray, P: np.ndarray, aux: Any, i: int, y: np.ndarray,
-                 u: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, StepMatrices, np.ndarray,
-                                                dict[int, Exception]]:
+    def __call__(
+        self, x: np.ndarray, P: np.ndarray, aux: Any, i: int, y: np.ndarray, u: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, StepMatrices, np.ndarray, dict[int, Exception]]:
         model = self.model
         B = x.shape[0]
         d_lin = aux if aux is not None else np.zeros((B, model.p))
@@ -162,8 +162,8 @@ def _gram_sure(F: np.ndarray, rtol: float, tol: np.ndarray | None) -> np.ndarray
         else:
             det = np.linalg.det(Gm)
         if tol is None:
-            return (det > max(_GRAM_SURE, 100.0 * rtol * rtol) * tr ** p) & np.isfinite(tr)
-        return (det > _GRAM_SURE * tr ** p) & (det > 100.0 * tol * tol * tr ** (p - 1)) & np.isfinite(tr)
+            return (det > max(_GRAM_SURE, 100.0 * rtol * rtol) * tr**p) & np.isfinite(tr)
+        return (det > _GRAM_SURE * tr**p) & (det > 100.0 * tol * tol * tr ** (p - 1)) & np.isfinite(tr)
 
 
 def rank_deficient(F: np.ndarray, rtol: float = RANK_COND_RTOL) -> np.ndarray:

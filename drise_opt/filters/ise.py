@@ -174,5 +174,13 @@ def ise_update(
     cross = I_KC @ GMR @ mT(Kg)
     P = I_KC @ ie.P_star @ mT(I_KC) + Kg @ R @ mT(Kg) + cross + mT(cross)
     nu = first_rows_of_range(mv(fac.whitener(), s), np.asarray(fac.rank))
-    return StepOutput(x=x, P=symmetrize(P), d=ie.d, Pd=ie.Pd, innovation=s, normalized_innovation=nu,
-                      S_rank=fac.rank, S_min_eig=fac.min_eig)
+    return StepOutput(
+        x=x,
+        P=symmetrize(P),
+        d=ie.d,
+        Pd=ie.Pd,
+        innovation=s,
+        normalized_innovation=nu,
+        S_rank=fac.rank,
+        S_min_eig=fac.min_eig,
+    )

@@ -38,5 +38,4 @@ def kf_update(x_pred: np.ndarray, P_pred: np.ndarray, y: np.ndarray, m: StepMatr
     nu = mv(Li, s)
     x = x_pred + mv(PCtLi, nu)  # K s with K = P^- C^T S^{-1}
     P = symmetrize(P_pred - PCtLi @ mT(PCtLi))  # P^- - K S K^T
-    return StepOutput(x=x, P=P, innovation=s, normalized_innovation=nu,
-                      S_rank=np.full(S.shape[0], S.shape[-1]))
+    return StepOutput(x=x, P=P, innovation=s, normalized_innovation=nu, S_rank=np.full(S.shape[0], S.shape[-1]))

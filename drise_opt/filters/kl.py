@@ -126,9 +126,7 @@ class KLRobustKalmanFilter(Estimator):
 
     method = "KLKF"
 
-    def __init__(
-        self, system: LTVSystem, x0: np.ndarray, P0: np.ndarray, tolerance: float | KLSet = 0.0
-    ) -> None:
+    def __init__(self, system: LTVSystem, x0: np.ndarray, P0: np.ndarray, tolerance: float | KLSet = 0.0) -> None:
         super().__init__(system, x0, P0)
         self.ambiguity_set = tolerance if isinstance(tolerance, KLSet) else KLSet(tolerance)
         self.tolerance = self.ambiguity_set.tolerance

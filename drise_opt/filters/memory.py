@@ -63,8 +63,19 @@ from .result import StepOutput
 
 #: Weight of the newest accepted input coordinates in the gate's input centre (a discounted average).
 CENTRE_WEIGHT = 0.2
-__all__ = ["PersistenceISE", "ExtendedPersistenceISE", "GatedPredictor", "GateSettings", "gate_settings",
-           "gate_coordinates", "check_window", "memory_width", "centre_width", "centre_estimate", "centre_update"]
+__all__ = [
+    "PersistenceISE",
+    "ExtendedPersistenceISE",
+    "GatedPredictor",
+    "GateSettings",
+    "gate_settings",
+    "gate_coordinates",
+    "check_window",
+    "memory_width",
+    "centre_width",
+    "centre_estimate",
+    "centre_update",
+]
 
 
 @dataclass(frozen=True)
@@ -104,14 +115,25 @@ class GateSettings:
 
 def _scalar(name: str, v: Any) -> float:
     if np.ndim(v) != 0:
-        raise ParameterRangeError(f"{name} must be a scalar for PersistenceISE (per-trial values are not supported), "
-                                  f"got shape {np.shape(v)}")
+        raise ParameterRangeError(
+            f"{name} must be a scalar for PersistenceISE (per-trial values are not supported), got shape {np.shape(v)}"
+        )
     return float(v)
 
 
-def gate_settings(contamination: Contamination, window: int | None, state_set: MomentSet, noise_set: MomentSet,
-                  huber_covariance: bool, refilter: bool, confirm: bool, consistency: float, hold: int | None,
-                  rank_rtol: float, has_input: bool) -> tuple[GateSettings, FilterKernel, dict[str, Any]]:
+def gate_settings(
+    contamination: Contamination,
+    window: int | None,
+    state_set: MomentSet,
+    noise_set: MomentSet,
+    huber_covariance: bool,
+    refilter: bool,
+    confirm: bool,
+    consistency: float,
+    hold: int | None,
+    rank_rtol: float,
+    has_input: bool,
+) -> tuple[GateSettings, FilterKernel, dict[str, Any]]:
     """Validate PG-ISE's options; return the gate's settings, the kernel it feeds and the kernel's options.
 
     Parameters
@@ -137,15 +159,21 @@ def gate_settings(contamination: Contamination, window: int | None, state_set: M
     has_input : bool
         With an unknown input the kernel is DRISE's (consistent form), else DRE's.
     """
-    for name, v, t in (("contamination", contamination, Contamination), ("state_set", state_set, MomentSet),
-                       ("noise_set", noise_set, MomentSet)):
+    for name, v, t in (
+        ("contamination", contamination, Contamination),
+        ("state_set", state_set, MomentSet),
+        ("noise_set", noise_set, MomentSet),
+    ):
         if not isinstance(v, t):
             raise ArgumentTypeError(f"{name} must be a {t.__name__}, got {type(v).__name__}")
     for name, flag in (("huber_covariance", huber_covariance), ("refilter", refilter), ("confirm", confirm)):
         if not isinstance(flag, bool):
             raise ArgumentTypeError(f"{name} must be a bool, got {type(flag).__name__}")
-    if isinstance(consistency, bool) or not isinstance(consistency, (int, float, np.integer, np.floating)) \
-            or not consistency > 0:
+    if (
+        isinstance(consistency, bool)
+        or not isinstance(consistency, (int, float, np.integer, np.floating))
+        or not consistency > 0
+    ):
         raise ParameterRangeError(f"consistency must be a positive number (standard deviations), got {consistency!r}")
     check_rank_rtol(rank_rtol)
     w = check_window(window)
@@ -155,11 +183,20 @@ def gate_settings(contamination: Contamination, window: int | None, state_set: M
     tx = _scalar("state_set.theta2", state_set.theta2)
     tv = _scalar("noise_set.theta2", noise_set.theta2)
     i_min = _scalar("contamination.i_min", contamination.i_min) if huber_covariance else 1.0
-    settings = GateSettings(K=_scalar("contamination.K", contamination.K), window=w, refilter=refilter,
-                            confirm=confirm, consistency=float(consistency), hold=hold_steps, theta2x=tx,
-                            theta2v=tv, rank_rtol=float(rank_rtol))
-    base: dict[str, Any] = dict(theta2x=tx, theta2v=tv, K=np.inf, i_min=i_min, whitening="symmetric",
-                                rank_rtol=rank_rtol)
+    settings = GateSettings(
+        K=_scalar("contamination.K", contamination.K),
+        window=w,
+        refilter=refilter,
+        confirm=confirm,
+        consistency=float(consistency),
+        hold=hold_steps,
+        theta2x=tx,
+        theta2v=tv,
+        rank_rtol=float(rank_rtol),
+    )
+    base: dict[str, Any] = dict(
+        theta2x=tx, theta2v=tv, K=np.inf, i_min=i_min, whitening="symmetric", rank_rtol=rank_rtol
+    )
     if has_input:  # Algorithm 1 in the consistent form, unclipped: the gate does the clipping
         return settings, DRISE_KERNEL, dict(base, form="consistent", clip_input=False)
     return settings, DRE_KERNEL, base
@@ -190,7 +227,7 @@ def centre_width(p: int) -> int:
 
 def _centre_parts(centre: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     B = centre.shape[0]
-    return centre[:, :p], centre[:, p:p + p * p].reshape(B, p, p), centre[:, p + p * p:].reshape(B, p, p)
+    return centre[:, :p], centre[:, p : p + p * p].reshape(B, p, p), centre[:, p + p * p :].reshape(B, p, p)
 
 
 def centre_estimate(centre: np.ndarray, p: int, rank_rtol: float = RANK_RTOL) -> tuple[np.ndarray, np.ndarray]:
@@ -223,8 +260,9 @@ def centre_estimate(centre: np.ndarray, p: int, rank_rtol: float = RANK_RTOL) ->
     return mv(Lp, eta), Lp @ Om @ Lp
 
 
-def centre_update(centre: np.ndarray, p: int, T_F: np.ndarray, c_acc: np.ndarray, lam: float,
-                  recentre: np.ndarray, use: np.ndarray) -> np.ndarray:
+def centre_update(
+    centre: np.ndarray, p: int, T_F: np.ndarray, c_acc: np.ndarray, lam: float, recentre: np.ndarray, use: np.ndarray
+) -> np.ndarray:
     """Advance the input centre by one accepted step (derivation, step 9).
 
     ``eta <- (1 - lam) eta + lam T_F^T c~``, ``Lambda <- (1 - lam) Lambda + lam T_F^T T_F``,
@@ -257,7 +295,7 @@ def centre_update(centre: np.ndarray, p: int, T_F: np.ndarray, c_acc: np.ndarray
     a = (1.0 - lw)[:, None]
     eta_n = a * eta + lw[:, None] * z
     Lam_n = a[..., None] * Lam + lw[:, None, None] * info
-    Om_n = (a ** 2)[..., None] * Om + (lw ** 2)[:, None, None] * info
+    Om_n = (a**2)[..., None] * Om + (lw**2)[:, None, None] * info
     new = np.concatenate([eta_n, Lam_n.reshape(B, -1), Om_n.reshape(B, -1)], axis=1)
     return np.where(use[:, None], new, centre)
 
@@ -277,8 +315,9 @@ def check_window(window: Any) -> int | None:
     return int(window)
 
 
-def gate_coordinates(P_pred: np.ndarray, m: StepMatrices, theta2x: float,
-                     theta2v: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def gate_coordinates(
+    P_pred: np.ndarray, m: StepMatrices, theta2x: float, theta2v: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The gate's whitening ``T = U^T L_c^T``, its inverse and ``T_F`` (module docstring, item 1).
 
     Parameters
@@ -342,8 +381,17 @@ class GatedPredictor:
         Width of the inner predictor's ``aux`` (0 when it has none).
     """
 
-    def __init__(self, inner: Predictor, kernel: FilterKernel, params: dict[str, Any], gate: GateSettings,
-                 n: int, l: int, p: int = 0, inner_width: int = 0) -> None:
+    def __init__(
+        self,
+        inner: Predictor,
+        kernel: FilterKernel,
+        params: dict[str, Any],
+        gate: GateSettings,
+        n: int,
+        l: int,
+        p: int = 0,
+        inner_width: int = 0,
+    ) -> None:
         self.inner, self.kernel, self.params, self.gate = inner, kernel, params, gate
         self.n, self.l, self.p, self.iw = n, l, p, inner_width
         self._pending: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -355,15 +403,16 @@ class GatedPredictor:
         if aux is None:
             aux = np.zeros((B, iw + memory_width(n, l, p)))
         inner = aux[:, :iw] if iw else None
-        run = aux[:, iw:iw + l]
-        start = aux[:, iw + l:iw + 2 * l]
-        acc = aux[:, iw + 2 * l:iw + 3 * l]
-        delta = aux[:, iw + 3 * l:iw + 3 * l + l * n].reshape(B, l, n)
-        centre = aux[:, iw + 3 * l + l * n:]
+        run = aux[:, iw : iw + l]
+        start = aux[:, iw + l : iw + 2 * l]
+        acc = aux[:, iw + 2 * l : iw + 3 * l]
+        delta = aux[:, iw + 3 * l : iw + 3 * l + l * n].reshape(B, l, n)
+        centre = aux[:, iw + 3 * l + l * n :]
         return inner, run, start, acc, delta, centre
 
-    def _join(self, inner: Any, run: np.ndarray, start: np.ndarray, acc: np.ndarray, delta: np.ndarray,
-              centre: np.ndarray) -> np.ndarray:
+    def _join(
+        self, inner: Any, run: np.ndarray, start: np.ndarray, acc: np.ndarray, delta: np.ndarray, centre: np.ndarray
+    ) -> np.ndarray:
         B = run.shape[0]
         parts = ([inner] if self.iw else []) + [run, start, acc, delta.reshape(B, -1), centre]
         return np.concatenate(parts, axis=1)
@@ -375,11 +424,13 @@ class GatedPredictor:
         if shared:
             out = self.kernel.update(np.zeros((l, n)), P_pred, np.eye(l), m, **self.params)
             return mT(out.x)[None]
+
         def rep(M: np.ndarray) -> np.ndarray:
             return np.repeat(np.broadcast_to(M, (B,) + M.shape[1:]), l, axis=0)
 
-        mm = StepMatrices(rep(m.A), rep(m.Q), rep(m.C), rep(m.R), None if m.B is None else rep(m.B),
-                          None if m.G is None else rep(m.G))
+        mm = StepMatrices(
+            rep(m.A), rep(m.Q), rep(m.C), rep(m.R), None if m.B is None else rep(m.B), None if m.G is None else rep(m.G)
+        )
         out = self.kernel.update(np.zeros((B * l, n)), rep(P_pred), np.tile(np.eye(l), (B, 1)), mm, **self.params)
         return mT(out.x.reshape(B, l, n))
 
@@ -389,20 +440,24 @@ class GatedPredictor:
         for j in range(B):
             sel = np.array([j]) if (P_pred.shape[0] > 1 or any(M is not None and M.shape[0] > 1 for M in m)) else None
             Pj = P_pred if sel is None or P_pred.shape[0] == 1 else P_pred[sel]
-            mj = m if sel is None else m._replace(**{f: M[sel] for f, M in m._asdict().items()
-                                                      if M is not None and M.shape[0] > 1})
+            mj = (
+                m
+                if sel is None
+                else m._replace(**{f: M[sel] for f, M in m._asdict().items() if M is not None and M.shape[0] > 1})
+            )
             try:
                 gate_coordinates(Pj, mj, self.gate.theta2x, self.gate.theta2v)
             except np.linalg.LinAlgError:
                 bad[j] = NumericalError(
                     "the gate's innovation covariance theta2^x C P^- C^T + theta2^v R is not positive definite "
-                    "(the error covariance lost definiteness or overflowed)")
+                    "(the error covariance lost definiteness or overflowed)"
+                )
         return bad
 
     # -- the predictor protocol ------------------------------------------------------------------
-    def __call__(self, x: np.ndarray, P: np.ndarray, aux: Any, i: int, y: np.ndarray,
-                 u: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, StepMatrices, np.ndarray,
-                                                dict[int, Exception]]:
+    def __call__(
+        self, x: np.ndarray, P: np.ndarray, aux: Any, i: int, y: np.ndarray, u: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, StepMatrices, np.ndarray, dict[int, Exception]]:
         """Predict (the inner predictor), then gate the measurement (module docstring).
 
         Parameters
@@ -436,9 +491,13 @@ class GatedPredictor:
         if not finite.all():  # a trial whose estimate overflowed: a failure of that trial, as in the engine
             invalid = dict(invalid)
             for j in np.flatnonzero(~finite):
-                invalid.setdefault(int(j), NumericalError(
-                    "the estimate diverged: x_hat or P is not finite (overflow; is the system detectable, "
-                    "and the input observable?)"))
+                invalid.setdefault(
+                    int(j),
+                    NumericalError(
+                        "the estimate diverged: x_hat or P is not finite (overflow; is the system detectable, "
+                        "and the input observable?)"
+                    ),
+                )
             gated = gated & finite
             x_pred = np.where(finite[:, None], x_pred, 0.0)
             P_pred = np.where(P_fin[:, None, None], P_pred, np.eye(n))
@@ -515,8 +574,9 @@ class GatedPredictor:
             acc_new = np.where(gated[:, None], acc_new, 0.0)
             delta_new = np.where(gated[:, None, None], delta_new, 0.0)
             if T_F is not None:  # the centre advances with this step's accepted input coordinates (item 2)
-                centre = centre_update(centre, p, T_F, (c - e)[:, :p], CENTRE_WEIGHT,
-                                       np.any(released[:, :p], axis=-1), gated)
+                centre = centre_update(
+                    centre, p, T_F, (c - e)[:, :p], CENTRE_WEIGHT, np.any(released[:, :p], axis=-1), gated
+                )
         self._pending = (run_new, start_new, acc_new, delta_new, centre)
         self._n_clipped = n_clipped
         return x_pred, P_pred, m, y_upd, invalid
@@ -546,12 +606,33 @@ class _PersistenceGate:
     _kernel: FilterKernel
     _params: dict[str, Any]
 
-    def _setup_gate(self, contamination: Contamination, window: int | None, state_set: MomentSet,
-                    noise_set: MomentSet, huber_covariance: bool, refilter: bool, confirm: bool,
-                    consistency: float, hold: int | None, rank_rtol: float, has_input: bool) -> None:
+    def _setup_gate(
+        self,
+        contamination: Contamination,
+        window: int | None,
+        state_set: MomentSet,
+        noise_set: MomentSet,
+        huber_covariance: bool,
+        refilter: bool,
+        confirm: bool,
+        consistency: float,
+        hold: int | None,
+        rank_rtol: float,
+        has_input: bool,
+    ) -> None:
         self._gate, self._kernel, self._params = gate_settings(
-            contamination, window, state_set, noise_set, huber_covariance, refilter, confirm, consistency, hold,
-            rank_rtol, has_input)
+            contamination,
+            window,
+            state_set,
+            noise_set,
+            huber_covariance,
+            refilter,
+            confirm,
+            consistency,
+            hold,
+            rank_rtol,
+            has_input,
+        )
         self.window = self._gate.window
         self.contamination, self.state_set, self.noise_set = contamination, state_set, noise_set
         self.huber_covariance, self.refilter, self.confirm = huber_covariance, refilter, confirm
@@ -617,8 +698,19 @@ class PersistenceISE(_PersistenceGate, Estimator):
         rank_rtol: float = RANK_RTOL,
     ) -> None:
         super().__init__(system, x0, P0)
-        self._setup_gate(contamination, window, state_set, noise_set, huber_covariance, refilter, confirm,
-                         consistency, hold, rank_rtol, system.has_unknown_input)
+        self._setup_gate(
+            contamination,
+            window,
+            state_set,
+            noise_set,
+            huber_covariance,
+            refilter,
+            confirm,
+            consistency,
+            hold,
+            rank_rtol,
+            system.has_unknown_input,
+        )
         self._finish_init()
 
     @property
@@ -693,8 +785,19 @@ class ExtendedPersistenceISE(_PersistenceGate, ExtendedEstimator):
     ) -> None:
         super().__init__(model, Q, R, x0, P0, angle_outputs=angle_outputs)
         self.uses_input = model.p > 0
-        self._setup_gate(contamination, window, state_set, noise_set, huber_covariance, refilter, confirm,
-                         consistency, hold, rank_rtol, self.uses_input)
+        self._setup_gate(
+            contamination,
+            window,
+            state_set,
+            noise_set,
+            huber_covariance,
+            refilter,
+            confirm,
+            consistency,
+            hold,
+            rank_rtol,
+            self.uses_input,
+        )
         self._finish_init()
 
     def _predictor(self, N: int, k0: int = 0) -> Predictor:

@@ -133,15 +133,22 @@ class NativeStep:
                 c = Path(tmp) / "step.c"
                 c.write_text(source)
                 out = Path(tmp) / so.name
-                proc = subprocess.run([cc, *CFLAGS, str(c), "-o", str(out), "-lm"],
-                                      capture_output=True, text=True)
+                proc = subprocess.run([cc, *CFLAGS, str(c), "-o", str(out), "-lm"], capture_output=True, text=True)
                 if proc.returncode != 0:
                     raise NumericalError(f"building the native filter step failed ({cc}): {proc.stderr[-2000:]}")
                 os.replace(out, so)  # atomic: concurrent builders do not see half a file
         return ctypes.CDLL(str(so))
 
-    def run(self, x0: np.ndarray, P0: np.ndarray, Y: np.ndarray, U: np.ndarray | None, mats: Sequence[np.ndarray],
-            theta: np.ndarray, keep_mask: Sequence[bool]) -> list[np.ndarray | None]:
+    def run(
+        self,
+        x0: np.ndarray,
+        P0: np.ndarray,
+        Y: np.ndarray,
+        U: np.ndarray | None,
+        mats: Sequence[np.ndarray],
+        theta: np.ndarray,
+        keep_mask: Sequence[bool],
+    ) -> list[np.ndarray | None]:
         """Run the loop. ``x0`` (B, n), ``P0`` (1|B, n*n), ``Y`` (B, N, l), ``U`` (B, N, m) or None,
         ``mats`` six arrays (1|N, size) (column-major per step), ``theta`` (1|B, 4); returns the
         kept outputs as (B, N, size) arrays (None where not kept)."""
@@ -159,16 +166,32 @@ class NativeStep:
         U = None if U is None or m == 0 else np.ascontiguousarray(U, dtype=float)
         mats_c = [np.ascontiguousarray(M, dtype=float) for M in mats]
         theta = np.ascontiguousarray(theta, dtype=float)
-        outs = [np.empty((B, N, s)) if k and s else (np.empty((B, N, 0)) if k else None)
-                for k, s in zip(keep_mask, self.sizes, strict=True)]
+        outs = [
+            np.empty((B, N, s)) if k and s else (np.empty((B, N, 0)) if k else None)
+            for k, s in zip(keep_mask, self.sizes, strict=True)
+        ]
         mat_ptrs = (dbl * 6)(*[ptr(M) for M in mats_c])
         smat = (ctypes.c_longlong * 6)(*[0 if M.shape[0] == 1 else M.shape[1] for M in mats_c])
         out_ptrs = (dbl * 10)(*[ptr(o if o is not None and o.size else None) for o in outs])
         osz = (ctypes.c_longlong * 10)(*self.sizes)
-        self._fn(ctypes.c_longlong(B), ctypes.c_longlong(N), ctypes.c_longlong(n), ctypes.c_longlong(l),
-                 ctypes.c_longlong(m), ptr(x0), ptr(P0), ctypes.c_longlong(0 if P0.shape[0] == 1 else n * n),
-                 ptr(Y), ptr(U), mat_ptrs, smat, ptr(theta), ctypes.c_longlong(0 if theta.shape[0] == 1 else 4),
-                 out_ptrs, osz)
+        self._fn(
+            ctypes.c_longlong(B),
+            ctypes.c_longlong(N),
+            ctypes.c_longlong(n),
+            ctypes.c_longlong(l),
+            ctypes.c_longlong(m),
+            ptr(x0),
+            ptr(P0),
+            ctypes.c_longlong(0 if P0.shape[0] == 1 else n * n),
+            ptr(Y),
+            ptr(U),
+            mat_ptrs,
+            smat,
+            ptr(theta),
+            ctypes.c_longlong(0 if theta.shape[0] == 1 else 4),
+            out_ptrs,
+            osz,
+        )
         return outs
 
 

@@ -94,8 +94,14 @@ def noise_centric_update(
     s = y - mv(C, x_pred)
     S = symmetrize(C @ priors @ np.swapaxes(C, -1, -2) + noises)
     Li = chol_inv(S, "the least-favourable innovation covariance C P^-* C^T + Sigma_v*")
-    out = dict(x=x_pred + mv(gains, s), P=post, innovation=s, normalized_innovation=mv(Li, s),
-               S_rank=np.full(Bs, l), S_min_eig=np.linalg.eigvalsh(S)[:, 0])
+    out = dict(
+        x=x_pred + mv(gains, s),
+        P=post,
+        innovation=s,
+        normalized_innovation=mv(Li, s),
+        S_rank=np.full(Bs, l),
+        S_min_eig=np.linalg.eigvalsh(S)[:, 0],
+    )
     if G is not None:
         ie = input_estimate(x_pred, priors, y, C, noises, G)  # Steps 2-3 on the least-favourable model
         out.update(d=ie.d, Pd=ie.Pd)
@@ -133,8 +139,16 @@ class NoiseCentricFilter(Estimator):
     #: accurate to about 1e-9 relative, so a tighter test would not be met.
     fixed_point_tol = 1e-8
 
-    def __init__(self, system: LTVSystem, x0: np.ndarray, P0: np.ndarray, sets: NoiseCentricSet = NoiseCentricSet(),
-                 *, solver: str = "CLARABEL", closed_form: bool = True) -> None:
+    def __init__(
+        self,
+        system: LTVSystem,
+        x0: np.ndarray,
+        P0: np.ndarray,
+        sets: NoiseCentricSet = NoiseCentricSet(),
+        *,
+        solver: str = "CLARABEL",
+        closed_form: bool = True,
+    ) -> None:
         super().__init__(system, x0, P0)
         if not isinstance(sets, NoiseCentricSet):
             raise ParameterRangeError(f"sets must be a NoiseCentricSet, got {type(sets).__name__}")
@@ -143,8 +157,9 @@ class NoiseCentricFilter(Estimator):
         self.sets = sets
         Qfun = system
 
-        def no_update(x_pred: np.ndarray, P_pred: np.ndarray, *, sets: NoiseCentricSet, fixed: Any = None,
-                      **_: Any) -> tuple[np.ndarray, np.ndarray]:
+        def no_update(
+            x_pred: np.ndarray, P_pred: np.ndarray, *, sets: NoiseCentricSet, fixed: Any = None, **_: Any
+        ) -> tuple[np.ndarray, np.ndarray]:
             Q = Qfun.matrices_at(1).Q if Qfun.is_time_invariant else None
             if Q is None:
                 raise ParameterRangeError("a step without measurements needs a time-invariant Q here")
@@ -165,6 +180,7 @@ class NoiseCentricFilter(Estimator):
         """The stationary SDP (hook of :func:`~drise_opt.filters.steady_state.steady_state`)."""
         from ..sdp.stationary import NoiseCentricSDP
 
-        sol = NoiseCentricSDP(H.A, H.C, H.Q, H.R, self.sets, H.G, solver=self._params["solver"],
-                              closed_form=self._params["closed_form"]).stationary()
+        sol = NoiseCentricSDP(
+            H.A, H.C, H.Q, H.R, self.sets, H.G, solver=self._params["solver"], closed_form=self._params["closed_form"]
+        ).stationary()
         return sol.P, (sol.Sigma_w, sol.Sigma_v), "stationary-sdp"

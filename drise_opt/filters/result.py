@@ -104,11 +104,16 @@ def estimator_config(estimator: Any) -> dict[str, Any]:
         Keys ``estimator``, ``method``, ``parameters`` and, where available, ``sets``, ``system``
         (``n``, ``l``, ``m``, ``p``) and ``batch_size``.
     """
-    cfg: dict[str, Any] = {"estimator": type(estimator).__name__,
-                           "method": str(getattr(estimator, "method", type(estimator).__name__)),
-                           "parameters": _jsonable(dict(getattr(estimator, "_params", None) or {}))}
-    sets = {name: repr(getattr(estimator, name)) for name in ("state_set", "noise_set", "contamination")
-            if getattr(estimator, name, None) is not None}
+    cfg: dict[str, Any] = {
+        "estimator": type(estimator).__name__,
+        "method": str(getattr(estimator, "method", type(estimator).__name__)),
+        "parameters": _jsonable(dict(getattr(estimator, "_params", None) or {})),
+    }
+    sets = {
+        name: repr(getattr(estimator, name))
+        for name in ("state_set", "noise_set", "contamination")
+        if getattr(estimator, name, None) is not None
+    }
     if sets:
         cfg["sets"] = sets
     system = getattr(estimator, "system", None)
@@ -217,8 +222,17 @@ class EstimationResult:
 
     def _check_sizes(self, lead: int) -> None:
         """``P`` is (.., n, n) for ``x`` (.., n), ``Pd`` (.., p, p) for ``d``, the diagnostics per step."""
-        want = {"x": 1, "P": 2, "d": 1, "Pd": 2, "innovation": 1, "normalized_innovation": 1,
-                "n_clipped": 0, "S_rank": 0, "S_min_eig": 0}
+        want = {
+            "x": 1,
+            "P": 2,
+            "d": 1,
+            "Pd": 2,
+            "innovation": 1,
+            "normalized_innovation": 1,
+            "n_clipped": 0,
+            "S_rank": 0,
+            "S_min_eig": 0,
+        }
         for name, extra in want.items():
             arr = getattr(self, name)
             if arr is not None and arr.ndim != lead + 1 + extra:
@@ -226,12 +240,19 @@ class EstimationResult:
         for vec, mat in (("x", "P"), ("d", "Pd")):
             v, M = getattr(self, vec), getattr(self, mat)
             if v is not None and M is not None and M.shape[-2:] != (v.shape[-1],) * 2:
-                raise DimensionError(f"{mat} must be ({v.shape[-1]}, {v.shape[-1]}) per step for {vec} of "
-                                     f"size {v.shape[-1]}, got {M.shape[-2:]}")
-        if self.innovation is not None and self.normalized_innovation is not None \
-                and self.innovation.shape != self.normalized_innovation.shape:
-            raise DimensionError("innovation and normalized_innovation must have the same shape, got "
-                                 f"{self.innovation.shape} and {self.normalized_innovation.shape}")
+                raise DimensionError(
+                    f"{mat} must be ({v.shape[-1]}, {v.shape[-1]}) per step for {vec} of "
+                    f"size {v.shape[-1]}, got {M.shape[-2:]}"
+                )
+        if (
+            self.innovation is not None
+            and self.normalized_innovation is not None
+            and self.innovation.shape != self.normalized_innovation.shape
+        ):
+            raise DimensionError(
+                "innovation and normalized_innovation must have the same shape, got "
+                f"{self.innovation.shape} and {self.normalized_innovation.shape}"
+            )
 
     @property
     def batch_size(self) -> int | None:
@@ -264,8 +285,14 @@ class EstimationResult:
         if self.batch_size is None:
             raise DimensionError("trial() needs a batched result; this one is a single trajectory")
         kw: dict[str, Any] = {n: (None if getattr(self, n) is None else getattr(self, n)[b]) for n in RESULT_FIELDS}
-        return EstimationResult(self.method, failed_step=self.failed_step[b], failure=self.failure[b],
-                                config=self.config, version=self.version, **kw)
+        return EstimationResult(
+            self.method,
+            failed_step=self.failed_step[b],
+            failure=self.failure[b],
+            config=self.config,
+            version=self.version,
+            **kw,
+        )
 
     def with_config(self, config: Mapping[str, Any] | Any) -> EstimationResult:
         """The same result carrying a configuration.
@@ -289,8 +316,15 @@ class EstimationResult:
     def to_dict(self) -> dict[str, object]:
         """Plain dict of ``method``, the arrays and the failures (arrays are writable copies; fields
         not kept are ``None``). ``config`` and ``version`` are not included (see the attributes)."""
-        return {f.name: (np.array(getattr(self, f.name)) if f.name != "method" and getattr(self, f.name) is not None
-                         else getattr(self, f.name)) for f in fields(self) if f.name not in _META_FIELDS}
+        return {
+            f.name: (
+                np.array(getattr(self, f.name))
+                if f.name != "method" and getattr(self, f.name) is not None
+                else getattr(self, f.name)
+            )
+            for f in fields(self)
+            if f.name not in _META_FIELDS
+        }
 
     # -- notebook views ------------------------------------------------------------------------
     def _failure_summary(self) -> str:
@@ -310,22 +344,28 @@ class EstimationResult:
     def __repr__(self) -> str:
         shapes = ", ".join(f"{n}={getattr(self, n).shape}" for n in RESULT_FIELDS if getattr(self, n) is not None)
         batch = "" if self.batch_size is None else f"B={self.batch_size}, "
-        return (f"EstimationResult(method={self.method!r}, {batch}N={self.n_steps}, {shapes}, "
-                f"failures={self._failure_summary()})")
+        return (
+            f"EstimationResult(method={self.method!r}, {batch}N={self.n_steps}, {shapes}, "
+            f"failures={self._failure_summary()})"
+        )
 
     def _repr_html_(self) -> str:
         esc = html.escape
-        head = [("method", self.method), ("steps N", str(self.n_steps)),
-                ("trials B", "single trajectory" if self.batch_size is None else str(self.batch_size)),
-                ("failures", self._failure_summary())]
+        head = [
+            ("method", self.method),
+            ("steps N", str(self.n_steps)),
+            ("trials B", "single trajectory" if self.batch_size is None else str(self.batch_size)),
+            ("failures", self._failure_summary()),
+        ]
         if self.config is not None:
             prm = self.config.get("parameters", {})
             text = ", ".join(f"{k}={v}" for k, v in prm.items()) if isinstance(prm, Mapping) else str(prm)
             head.append(("configuration", f"{self.config.get('estimator', '?')}({text[:200]})"))
         if self.version is not None:
             head.append(("drise_opt version", self.version))
-        rows = "".join(f"<tr><th style='text-align:left'>{esc(k)}</th><td colspan='3'>{esc(v)}</td></tr>"
-                       for k, v in head)
+        rows = "".join(
+            f"<tr><th style='text-align:left'>{esc(k)}</th><td colspan='3'>{esc(v)}</td></tr>" for k, v in head
+        )
         rows += "<tr><th style='text-align:left'>field</th><th>shape</th><th>dtype</th><th>finite</th></tr>"
         for n in RESULT_FIELDS:
             a = getattr(self, n)
@@ -490,8 +530,11 @@ class EstimationResult:
             with np.load(path, allow_pickle=False) as z:
                 if not hasattr(z, "files"):
                     raise ResultFileError(f"{path} is a single .npy array, not a saved EstimationResult (.npz)")
-                kw: dict[str, Any] = {f.name: (z[f.name] if f.name in z.files else None) for f in fields(cls)
-                                      if f.name not in _META_FIELDS}
+                kw: dict[str, Any] = {
+                    f.name: (z[f.name] if f.name in z.files else None)
+                    for f in fields(cls)
+                    if f.name not in _META_FIELDS
+                }
                 if _CONFIG_KEY in z.files:
                     kw["config"] = json.loads(str(z[_CONFIG_KEY]))
                 if _VERSION_KEY in z.files:

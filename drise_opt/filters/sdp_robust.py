@@ -68,8 +68,16 @@ __all__ = ["sdp_robust_update", "SDPRobustFilter"]
 _NOMINAL = MomentSet()
 
 
-def _post_input_update(x_pred: np.ndarray, P_pred: np.ndarray, y: np.ndarray, m: StepMatrices, *, joint_set: Any,
-                       prior_set: Any, solver: Any) -> StepOutput:
+def _post_input_update(
+    x_pred: np.ndarray,
+    P_pred: np.ndarray,
+    y: np.ndarray,
+    m: StepMatrices,
+    *,
+    joint_set: Any,
+    prior_set: Any,
+    solver: Any,
+) -> StepOutput:
     """Steps 1-3, then the joint / prior set's robust Step 4 on ``(e*, z)`` (module docstring)."""
     from ..sdp import solve_minimax
 
@@ -150,14 +158,21 @@ def sdp_robust_update(
             K = np.linalg.solve(Cb @ Pb @ Cb.T + Rb, Cb @ Pb).T  # nominal sets: the Kalman update
             gains[b], post[b] = K, symmetrize(Pb - K @ Cb @ Pb)
             continue
-        res = solve_minimax(Pb, Cb, Rb, G=Gb, state_set=state_set, noise_set=noise_set,
-                            joint_set=joint_set, solver=solver)
+        res = solve_minimax(
+            Pb, Cb, Rb, G=Gb, state_set=state_set, noise_set=noise_set, joint_set=joint_set, solver=solver
+        )
         gains[b], post[b] = res.gain, symmetrize(res.posterior_cov)
     s = y - mv(C, x_pred)
     S = symmetrize(C @ P_pred @ np.swapaxes(C, -1, -2) + R)
     Li = chol_inv(S, "the nominal innovation covariance C P^- C^T + R")
-    out = dict(x=x_pred + mv(gains, s), P=post, innovation=s, normalized_innovation=mv(Li, s),
-               S_rank=np.full(S.shape[0], l), S_min_eig=np.linalg.eigvalsh(S)[:, 0])
+    out = dict(
+        x=x_pred + mv(gains, s),
+        P=post,
+        innovation=s,
+        normalized_innovation=mv(Li, s),
+        S_rank=np.full(S.shape[0], l),
+        S_min_eig=np.linalg.eigvalsh(S)[:, 0],
+    )
     if G is not None:
         ie = input_estimate(x_pred, P_pred, y, C, R, G)  # Steps 2-3, typeset lines 4-10
         out.update(d=ie.d, Pd=ie.Pd)
@@ -178,8 +193,15 @@ def _largest_trace(s: AmbiguitySet, P: np.ndarray, closed_form: bool = True) -> 
     return largest_trace_member(s, P)
 
 
-def _sdp_no_update(x_pred: np.ndarray, P_pred: np.ndarray, *, state_set: Any = _NOMINAL, joint_set: Any = None,
-                   prior_set: Any = None, **_: Any) -> tuple[np.ndarray, np.ndarray]:
+def _sdp_no_update(
+    x_pred: np.ndarray,
+    P_pred: np.ndarray,
+    *,
+    state_set: Any = _NOMINAL,
+    joint_set: Any = None,
+    prior_set: Any = None,
+    **_: Any,
+) -> tuple[np.ndarray, np.ndarray]:
     """No row observed: ``x^-`` and the largest-trace member of the set around ``P^-``."""
     s = prior_set if prior_set is not None else joint_set if joint_set is not None else state_set
     try:
@@ -245,12 +267,17 @@ class SDPRobustFilter(Estimator):
         from ..sdp.runner import check_solver
 
         _resolve_sets(state_set, noise_set, joint_set)
-        for name, s in (("state_set", state_set), ("noise_set", noise_set), ("joint_set", joint_set),
-                        ("prior_set", prior_set)):
+        for name, s in (
+            ("state_set", state_set),
+            ("noise_set", noise_set),
+            ("joint_set", joint_set),
+            ("prior_set", prior_set),
+        ):
             if s is not None and check_set(name, s).batch_size is not None:
                 raise ParameterRangeError(f"{name} must have scalar parameters for SDPRobustFilter")
-        if prior_set is not None and not (check_set("state_set", state_set).is_nominal
-                                          and check_set("noise_set", noise_set).is_nominal):
+        if prior_set is not None and not (
+            check_set("state_set", state_set).is_nominal and check_set("noise_set", noise_set).is_nominal
+        ):
             raise ParameterRangeError(
                 "prior_set combines with joint_set only: state_set and noise_set must keep their "
                 "defaults (the prior set already describes the state's law before the update)"
@@ -258,8 +285,13 @@ class SDPRobustFilter(Estimator):
         self.state_set, self.noise_set, self.joint_set = state_set, noise_set, joint_set
         self.prior_set = prior_set
         self._kernel = SDP_KERNEL_INPUT if system.has_unknown_input else SDP_KERNEL
-        self._params = dict(state_set=state_set, noise_set=noise_set, joint_set=joint_set,
-                            prior_set=prior_set, solver=check_solver("solver", solver))
+        self._params = dict(
+            state_set=state_set,
+            noise_set=noise_set,
+            joint_set=joint_set,
+            prior_set=prior_set,
+            solver=check_solver("solver", solver),
+        )
         self._finish_init()
 
     @property

@@ -45,8 +45,15 @@ class SaturatedDynamics(NamedTuple):
 
 
 def saturated_error_dynamics(
-    P_pred: np.ndarray, A: np.ndarray, C: np.ndarray, R: np.ndarray, G: np.ndarray, *,
-    theta2x: float = 1.0, theta2v: float = 1.0, form: str = "paper",
+    P_pred: np.ndarray,
+    A: np.ndarray,
+    C: np.ndarray,
+    R: np.ndarray,
+    G: np.ndarray,
+    *,
+    theta2x: float = 1.0,
+    theta2v: float = 1.0,
+    form: str = "paper",
 ) -> SaturatedDynamics:
     """``(I - G M C) A`` and its spectral radius at the prediction covariance ``P_pred``.
 
@@ -79,11 +86,22 @@ def clipped_stability(estimator: Any, steps: int = 2000) -> SaturatedDynamics:
     if estimator.batch_size is not None:
         raise ParameterRangeError("clipped_stability takes an unbatched estimator")
     steps = positive_int("steps", steps)
-    res = estimator.run(np.zeros((int(steps), system.l)), None if not system.has_known_input
-                        else np.zeros((int(steps), system.m)), keep=("P",), backend="numpy")
+    res = estimator.run(
+        np.zeros((int(steps), system.l)),
+        None if not system.has_known_input else np.zeros((int(steps), system.m)),
+        keep=("P",),
+        backend="numpy",
+    )
     H = system.matrices_at(1)
     P_pred = H.A @ res.P[-1] @ H.A.T + H.Q
     prm = estimator._params
-    return saturated_error_dynamics(symmetrize(P_pred), H.A, H.C, H.R, H.G,
-                                    theta2x=float(prm.get("theta2x", 1.0)), theta2v=float(prm.get("theta2v", 1.0)),
-                                    form=prm.get("form", "paper"))
+    return saturated_error_dynamics(
+        symmetrize(P_pred),
+        H.A,
+        H.C,
+        H.R,
+        H.G,
+        theta2x=float(prm.get("theta2x", 1.0)),
+        theta2v=float(prm.get("theta2v", 1.0)),
+        form=prm.get("form", "paper"),
+    )

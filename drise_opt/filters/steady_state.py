@@ -217,8 +217,12 @@ def kalman_dare(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray) -> t
     A, C, Q, R = (np.asarray(M, dtype=float) for M in (A, C, Q, R))
     _pbh_check(A.T, C.T, what="detectability of (A, C)", strict_unit=False)
     lam, U = np.linalg.eigh(symmetrize(Q))
-    _pbh_check(A, U * np.sqrt(np.clip(lam, 0.0, None)), what="stabilisability of (A, Q^{1/2}) on the unit circle",
-               strict_unit=True)
+    _pbh_check(
+        A,
+        U * np.sqrt(np.clip(lam, 0.0, None)),
+        what="stabilisability of (A, Q^{1/2}) on the unit circle",
+        strict_unit=True,
+    )
     try:
         X = symmetrize(scipy.linalg.solve_discrete_are(A.T, C.T, Q, R))
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -228,8 +232,9 @@ def kalman_dare(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray) -> t
     return X, P
 
 
-def dre_dare(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, theta2x: float = 1.0,
-             theta2v: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def dre_dare(
+    A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, theta2x: float = 1.0, theta2v: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Stationary covariances of DRE with ``i_min = 1`` (no contamination, or its covariance with
     ``i_min`` set to 1) as a DARE with scaled matrices (note, Section 2).
 
@@ -282,13 +287,20 @@ def _scalar_params(params: dict[str, Any]) -> dict[str, Any]:
         if isinstance(v, np.ndarray) and v.ndim == 1:
             raise ParameterRangeError(
                 f"steady_state takes scalar parameters (got a per-trial {k!r}); solve each trial's "
-                f"estimator separately (SteadyState does this for a batched estimator)")
+                f"estimator separately (SteadyState does this for a batched estimator)"
+            )
     return params
 
 
 def _step_matrices(H: Any) -> StepMatrices:
-    return StepMatrices(A=H.A[None], Q=H.Q[None], C=H.C[None], R=H.R[None],
-                        B=None if H.B is None else H.B[None], G=None if H.G is None else H.G[None])
+    return StepMatrices(
+        A=H.A[None],
+        Q=H.Q[None],
+        C=H.C[None],
+        R=H.R[None],
+        B=None if H.B is None else H.B[None],
+        G=None if H.G is None else H.G[None],
+    )
 
 
 def _covariance_map(kernel: Any, params: dict[str, Any], H: Any, n: int, l: int) -> Callable[[np.ndarray], np.ndarray]:
@@ -302,8 +314,14 @@ def _covariance_map(kernel: Any, params: dict[str, Any], H: Any, n: int, l: int)
     return phi
 
 
-def fixed_point(phi: Any, P0: np.ndarray, *, tol: float = SS_TOL, max_iter: int = SS_MAX_ITER,
-                what: str = "the covariance recursion") -> tuple[np.ndarray, int, float, float]:
+def fixed_point(
+    phi: Any,
+    P0: np.ndarray,
+    *,
+    tol: float = SS_TOL,
+    max_iter: int = SS_MAX_ITER,
+    what: str = "the covariance recursion",
+) -> tuple[np.ndarray, int, float, float]:
     """Iterate ``P_k = phi(P_{k-1})`` from ``P0`` until ``||P_k - P_{k-1}||_F <= tol ||P_k||_F``.
 
     Parameters
@@ -366,8 +384,14 @@ def _probe(kernel: Any, params: dict[str, Any], H: Any, P_pred: np.ndarray, n: i
     return kernel.update(np.zeros((l, n)), P_pred[None], np.eye(l), m, **params)
 
 
-def steady_state(estimator: Any, *, solver: str = "auto", tol: float | None = None, max_iter: int = SS_MAX_ITER,
-                 P0: np.ndarray | None = None) -> SteadyStateSolution:
+def steady_state(
+    estimator: Any,
+    *,
+    solver: str = "auto",
+    tol: float | None = None,
+    max_iter: int = SS_MAX_ITER,
+    P0: np.ndarray | None = None,
+) -> SteadyStateSolution:
     """The stationary covariance, gains and error dynamics of ``estimator`` on its LTI system.
 
     Parameters
@@ -410,8 +434,12 @@ def steady_state(estimator: Any, *, solver: str = "auto", tol: float | None = No
         raise ParameterRangeError(f"solver must be one of {SOLVERS}, got {solver!r}")
     if estimator.p and H.G is not None:  # a priori: an unbiased gain must be able to stabilise
         Abar, Cbar = input_decoupled_pair(H.A, H.C, H.G)
-        _pbh_check(Abar.T, Cbar.T, what="detectability of the input-decoupled pair ((I - G F^+ C) A, U^T C A)",
-                   strict_unit=False)
+        _pbh_check(
+            Abar.T,
+            Cbar.T,
+            what="detectability of the input-decoupled pair ((I - G F^+ C) A, U^T C A)",
+            strict_unit=False,
+        )
     iters, rate = 0, math.nan
     auto = solver == "auto"
     hook = getattr(estimator, "_steady_state", None)
@@ -430,11 +458,16 @@ def steady_state(estimator: Any, *, solver: str = "auto", tol: float | None = No
         phi = _covariance_map(kernel, params, H, n, l)
         if tol is None:
             tol = getattr(estimator, "fixed_point_tol", None) or (
-                max(SS_TOL, 100.0 * float(params["tol"])) if "tol" in params
-                else SDP_FIXED_POINT_TOL if estimator.method == "SDP" else SS_TOL)
+                max(SS_TOL, 100.0 * float(params["tol"]))
+                if "tol" in params
+                else SDP_FIXED_POINT_TOL
+                if estimator.method == "SDP"
+                else SS_TOL
+            )
         start = estimator._P0b[0] if P0 is None else np.asarray(P0, dtype=float)
-        P, iters, rate, _ = fixed_point(phi, start, tol=tol, max_iter=max_iter,
-                                        what=f"the covariance recursion of {estimator.method}")
+        P, iters, rate, _ = fixed_point(
+            phi, start, tol=tol, max_iter=max_iter, what=f"the covariance recursion of {estimator.method}"
+        )
         P_pred = symmetrize(H.A @ P @ H.A.T + H.Q)
         solver = "fixed-point"
     phi = _covariance_map(kernel, params, H, n, l)
@@ -450,9 +483,21 @@ def steady_state(estimator: Any, *, solver: str = "auto", tol: float | None = No
     Phi = (np.eye(n) - K @ H.C) @ H.A
     sat, sat_r = _saturated(estimator, params, H, P_pred)
     return SteadyStateSolution(
-        method=estimator.method, solver=solver, P=P, P_pred=P_pred, gain=K, input_gain=M, Pd=Pd,
-        error_dynamics=Phi, spectral_radius=_radius(Phi), saturated_dynamics=sat, saturated_radius=sat_r,
-        iterations=iters, rate=rate, residual=residual, noise=noise,
+        method=estimator.method,
+        solver=solver,
+        P=P,
+        P_pred=P_pred,
+        gain=K,
+        input_gain=M,
+        Pd=Pd,
+        error_dynamics=Phi,
+        spectral_radius=_radius(Phi),
+        saturated_dynamics=sat,
+        saturated_radius=sat_r,
+        iterations=iters,
+        rate=rate,
+        residual=residual,
+        noise=noise,
     )
 
 
@@ -465,6 +510,14 @@ def _saturated(estimator: Any, params: dict[str, Any], H: Any, P_pred: np.ndarra
         return H.A.copy(), _radius(H.A)  # DRE, clip_input: every correction is bounded
     from .stability import saturated_error_dynamics
 
-    sd = saturated_error_dynamics(P_pred, H.A, H.C, H.R, H.G, theta2x=float(params.get("theta2x", 1.0)),
-                                  theta2v=float(params.get("theta2v", 1.0)), form=params.get("form", "paper"))
+    sd = saturated_error_dynamics(
+        P_pred,
+        H.A,
+        H.C,
+        H.R,
+        H.G,
+        theta2x=float(params.get("theta2x", 1.0)),
+        theta2v=float(params.get("theta2v", 1.0)),
+        form=params.get("form", "paper"),
+    )
     return sd.matrix, sd.spectral_radius

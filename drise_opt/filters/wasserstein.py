@@ -111,8 +111,9 @@ def wasserstein_update(
     Li = chol_inv(Syy, "the least-favourable innovation covariance Sigma*_yy")
     x = x_pred + mv(gains, s)
     min_eig = np.linalg.eigvalsh(symmetrize(Syy))[:, 0]
-    return StepOutput(x=x, P=post, innovation=s, normalized_innovation=mv(Li, s), S_rank=np.full(Bs, l),
-                      S_min_eig=min_eig)
+    return StepOutput(
+        x=x, P=post, innovation=s, normalized_innovation=mv(Li, s), S_rank=np.full(Bs, l), S_min_eig=min_eig
+    )
 
 
 def _wasserstein_no_update(
@@ -123,8 +124,7 @@ def _wasserstein_no_update(
     trP = np.trace(P_pred, axis1=-2, axis2=-1)
     if np.any(trP <= 0.0) and np.any(np.asarray(radius) > 0.0):
         raise NumericalError(
-            "no measurement and P^- = 0: the Gelbrich ball around a zero covariance has no unique "
-            "largest-trace member"
+            "no measurement and P^- = 0: the Gelbrich ball around a zero covariance has no unique largest-trace member"
         )
     with np.errstate(divide="ignore", invalid="ignore"):
         f = np.where(trP > 0.0, (1.0 + np.reshape(radius, (-1,)) / np.sqrt(np.where(trP > 0, trP, 1.0))) ** 2, 1.0)
@@ -143,8 +143,9 @@ def wasserstein_options(
         raise ParameterRangeError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
     if sdp_form not in SDP_FORMS:
         raise ParameterRangeError(f"sdp_form must be one of {SDP_FORMS}, got {sdp_form!r}")
-    return ws, dict(algorithm=algorithm, sdp_form=sdp_form, tol=open_unit("tol", tol),
-                    max_iter=positive_int("max_iter", max_iter))
+    return ws, dict(
+        algorithm=algorithm, sdp_form=sdp_form, tol=open_unit("tol", tol), max_iter=positive_int("max_iter", max_iter)
+    )
 
 
 class WassersteinKalmanFilter(Estimator):
@@ -207,8 +208,9 @@ class WassersteinKalmanFilter(Estimator):
         self.algorithm, self.sdp_form = algorithm, sdp_form
         self.sdp: GelbrichSDP | None = None
         if algorithm == "sdp" and not self.ambiguity_set.is_nominal:
-            self.sdp = GelbrichSDP(system.n, system.l, form=sdp_form, solver=solver, fallback=fallback,
-                                   solver_opts=solver_opts)
+            self.sdp = GelbrichSDP(
+                system.n, system.l, form=sdp_form, solver=solver, fallback=fallback, solver_opts=solver_opts
+            )
         self._kernel = WASSERSTEIN_KERNEL
         self._params = dict(radius=self.radius, sdp=self.sdp, **opts)
         self._finish_init()

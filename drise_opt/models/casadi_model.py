@@ -58,8 +58,12 @@ _MAP_CACHE_SIZE = 32
 def jit_options() -> dict:
     """``casadi.Function`` options that compile with the system C compiler (``-O2``), with the
     generated source and objects in the temporary directory (not the working directory)."""
-    return {"jit": True, "compiler": "shell", "jit_name": "drise_jit",
-            "jit_options": {"flags": ["-O2"], "verbose": False, "directory": tempfile.gettempdir().rstrip("/") + "/"}}
+    return {
+        "jit": True,
+        "compiler": "shell",
+        "jit_name": "drise_jit",
+        "jit_options": {"flags": ["-O2"], "verbose": False, "directory": tempfile.gettempdir().rstrip("/") + "/"},
+    }
 
 
 class ModelJacobians(NamedTuple):
@@ -233,8 +237,14 @@ class CasadiModel:
         # linearize_batch: F, A^T, B^T, G^T, h(F), C(F)^T, dense; a transposed (r, c) block, mapped
         # over N columns, has the memory layout of a C-ordered (N, r, c) array of the blocks
         A_s, B_s, G_s = jac_fun(x, u, d)
-        lin_out = [x_next, ca.densify(A_s.T), ca.densify(B_s.T), ca.densify(G_s.T), h_fun(x_next),
-                   ca.densify(C_fun(x_next).T)]
+        lin_out = [
+            x_next,
+            ca.densify(A_s.T),
+            ca.densify(B_s.T),
+            ca.densify(G_s.T),
+            h_fun(x_next),
+            ca.densify(C_fun(x_next).T),
+        ]
         self._lin_args = (xud, lin_out, io, ["x_next", "At", "Bt", "Gt", "y", "Ct"])
         self._lin_fun: ca.Function | None = None
         self.jit = jit
@@ -550,8 +560,11 @@ class CasadiModel:
                 try:
                     fun = ca.Function(name, xud, outs, io, names, jit_options())
                 except Exception as exc:  # no C compiler, or it failed: the virtual machine instead
-                    warnings.warn(f"CasADi jit compilation of {name} failed ({exc}); using the (slower) virtual "
-                                  "machine", RuntimeWarning, stacklevel=4)
+                    warnings.warn(
+                        f"CasADi jit compilation of {name} failed ({exc}); using the (slower) virtual machine",
+                        RuntimeWarning,
+                        stacklevel=4,
+                    )
             self._lin_fun = fun if fun is not None else ca.Function(name, xud, outs, io, names)
         return self._lin_fun
 

@@ -110,9 +110,7 @@ def check_substeps(substeps: object) -> int:
     return positive_int("substeps", substeps)
 
 
-def discretize(
-    f: Dynamics, x: ca.SX, u: ca.SX, d: ca.SX, dt: float, method: str = "rk4", substeps: int = 1
-) -> ca.SX:
+def discretize(f: Dynamics, x: ca.SX, u: ca.SX, d: ca.SX, dt: float, method: str = "rk4", substeps: int = 1) -> ca.SX:
     """Symbolic discrete map ``F(x, u, d)`` over one sampling interval ``dt``.
 
     The interval is split into ``substeps`` equal steps of the chosen scheme.

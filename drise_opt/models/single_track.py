@@ -141,9 +141,7 @@ def steering_constraints_sx(delta: ca.SX, v_delta: ca.SX, steering: Any) -> ca.S
         The applied steering rate.
     """
     lo, hi = float(steering.min), float(steering.max)
-    at_limit = ca.logic_or(
-        ca.logic_and(delta <= lo, v_delta <= 0), ca.logic_and(delta >= hi, v_delta >= 0)
-    )
+    at_limit = ca.logic_or(ca.logic_and(delta <= lo, v_delta <= 0), ca.logic_and(delta >= hi, v_delta >= 0))
     return ca.if_else(at_limit, 0.0, ca.fmin(ca.fmax(v_delta, float(steering.v_min)), float(steering.v_max)))
 
 
@@ -224,10 +222,14 @@ def single_track_rhs_sx(x: ca.SX, u: ca.SX, params: Any = None) -> ca.SX:
     lwb = lf + lr
     beta_ks = ca.atan(ca.tan(delta) * lr / lwb)
     d_beta = (lr * u0) / (lwb * ca.cos(delta) ** 2 * (1 + (ca.tan(delta) ** 2 * lr / lwb) ** 2))
-    dd_psi = 1 / lwb * (
-        u1 * ca.cos(beta) * ca.tan(delta)
-        - v * ca.sin(beta) * d_beta * ca.tan(delta)
-        + v * ca.cos(beta) * u0 / ca.cos(delta) ** 2
+    dd_psi = (
+        1
+        / lwb
+        * (
+            u1 * ca.cos(beta) * ca.tan(delta)
+            - v * ca.sin(beta) * d_beta * ca.tan(delta)
+            + v * ca.cos(beta) * u0 / ca.cos(delta) ** 2
+        )
     )
     f_ks = ca.vertcat(
         v * ca.cos(beta_ks + psi),
@@ -310,8 +312,9 @@ class SingleTrackModel:
         _check_params(self.params)
         self.dt = positive("dt", dt)
         self.substeps = positive_int("substeps", substeps)
-        self.steering_servo_gain = None if steering_servo_gain is None else positive(
-            "steering_servo_gain", steering_servo_gain)
+        self.steering_servo_gain = (
+            None if steering_servo_gain is None else positive("steering_servo_gain", steering_servo_gain)
+        )
 
         x = ca.SX.sym("x", 7)
         u = ca.SX.sym("u", 2)
@@ -440,6 +443,4 @@ class SingleTrackModel:
 def _check_params(p: Any) -> None:
     for name in ("a", "b", "h_s", "m", "I_z", "tire", "steering", "longitudinal"):
         if not hasattr(p, name):
-            raise ParameterRangeError(
-                f"params must be commonroad VehicleParameters, missing attribute {name!r}"
-            )
+            raise ParameterRangeError(f"params must be commonroad VehicleParameters, missing attribute {name!r}")

@@ -265,9 +265,7 @@ def worst_case_mse(
     """
     n = P.shape[0]
     A = np.eye(n) - K @ C
-    base = float(state_set.theta2) * float(np.sum(A * (A @ P))) + float(noise_set.theta2) * float(
-        np.sum(K * (K @ R))
-    )
+    base = float(state_set.theta2) * float(np.sum(A * (A @ P))) + float(noise_set.theta2) * float(np.sum(K * (K @ R)))
     s = np.sqrt(effective_radius(state_set) * effective_radius(noise_set))
     if s == 0.0:
         return base

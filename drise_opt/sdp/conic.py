@@ -266,9 +266,7 @@ class DirectClarabel:
         vals = self._tensor @ pvec
         qd = self._qtensor @ pvec
         if self._A is None:
-            self._A = sp.csc_matrix(
-                (-vals[: self._nnzA], self._A_indices, self._A_indptr), shape=(self._m, self._nx)
-            )
+            self._A = sp.csc_matrix((-vals[: self._nnzA], self._A_indices, self._A_indptr), shape=(self._m, self._nx))
         else:  # same pattern every time: refill the values (Clarabel copies the matrix)
             np.negative(vals[: self._nnzA], out=self._A.data)
         A = self._A
@@ -382,7 +380,4 @@ class DirectClarabel:
         """Dual matrices of the requested PSD constraints after the last direct solve."""
         assert self.last is not None, "duals() is read after a direct solve"
         z = np.asarray(self.last.z, dtype=np.float64)
-        return [
-            _svec_to_full(z[off : off + k * (k + 1) // 2], index, k)
-            for off, k, index in self._psd_slices
-        ]
+        return [_svec_to_full(z[off : off + k * (k + 1) // 2], index, k) for off, k, index in self._psd_slices]

@@ -249,9 +249,7 @@ def prepare_data(
         raise NotPSDError(f"P must be positive semidefinite, got diagonal entry P[{i}, {i}] = {dP[i]:.3g}")
     if np.any(dR <= 0.0):
         j = int(np.argmax(dR <= 0.0))
-        raise NotPositiveDefiniteError(
-            f"R must be positive definite, got diagonal entry R[{j}, {j}] = {dR[j]:.3g}"
-        )
+        raise NotPositiveDefiniteError(f"R must be positive definite, got diagonal entry R[{j}, {j}] = {dR[j]:.3g}")
     # symmetry and definiteness are checked on the matrices scaled to unit diagonal
     # (X_ij / sqrt(X_ii X_jj)), which do not depend on the caller's units: an eigenvalue test on
     # P or R themselves would reject a valid R of entries 1e-6 and 1e6 as "not definite"
@@ -262,8 +260,7 @@ def prepare_data(
             check_symmetric_psd(name, X / np.outer(r, r), definite=definite)
         except (SymmetryError, NotPSDError) as exc:
             raise type(exc)(
-                f"{exc} (checked on {name} scaled to unit diagonal, {name}_ij / "
-                f"sqrt({name}_ii {name}_jj))"
+                f"{exc} (checked on {name} scaled to unit diagonal, {name}_ij / sqrt({name}_ii {name}_jj))"
             ) from None
 
     F = C @ G
@@ -302,7 +299,18 @@ def prepare_data(
     sq = sigma**2
     scale = float(np.mean(sq))
     return SdpData(
-        P=Pb, C=Cb, R=Rb, G=Gb, L_P=L_P, CL=Cb @ L_P, L_R=L_R, F=Fb, scale=scale,
-        weights=sq / scale, state_units=sigma, meas_units=tau, input_units=nu,
+        P=Pb,
+        C=Cb,
+        R=Rb,
+        G=Gb,
+        L_P=L_P,
+        CL=Cb @ L_P,
+        L_R=L_R,
+        F=Fb,
+        scale=scale,
+        weights=sq / scale,
+        state_units=sigma,
+        meas_units=tau,
+        input_units=nu,
         caller=(P, C.copy(), R, G.copy()),
     )

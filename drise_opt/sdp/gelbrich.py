@@ -171,10 +171,21 @@ class GelbrichSDP:
         stats = self.problem.solver_stats
         iters = int(stats.num_iters) if stats is not None and stats.num_iters is not None else -1
         return LeastFavourable(
-            covariance=Sigma, gain=K, posterior=post, value=float(np.trace(post)),
-            distance=gelbrich_distance(Sigma, Sigma_nom), radius=radius, algorithm=f"sdp-{self.form}",
-            iterations=iters, residual=math.nan, gap=math.nan, multiplier=math.nan, status=status,
-            solver=used, tolerance=tol, solve_time=time.perf_counter() - t0,
+            covariance=Sigma,
+            gain=K,
+            posterior=post,
+            value=float(np.trace(post)),
+            distance=gelbrich_distance(Sigma, Sigma_nom),
+            radius=radius,
+            algorithm=f"sdp-{self.form}",
+            iterations=iters,
+            residual=math.nan,
+            gap=math.nan,
+            multiplier=math.nan,
+            status=status,
+            solver=used,
+            tolerance=tol,
+            solve_time=time.perf_counter() - t0,
         )
 
     def _run(self) -> tuple[str, str, float]:
@@ -186,12 +197,22 @@ class GelbrichSDP:
             last = i == len(ladder) - 1
             opts = None
             if self.solver == "CLARABEL":
-                opts = {"CLARABEL": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol,
-                                     "chordal_decomposition_enable": False}}
+                opts = {
+                    "CLARABEL": {
+                        "tol_gap_abs": tol,
+                        "tol_gap_rel": tol,
+                        "tol_feas": tol,
+                        "chordal_decomposition_enable": False,
+                    }
+                }
             try:
                 info = run_problem(
-                    self.problem, what=what, solver=self.solver, fallback=self.fallback if last else None,
-                    solver_opts=self.solver_opts, problem_opts=opts,
+                    self.problem,
+                    what=what,
+                    solver=self.solver,
+                    fallback=self.fallback if last else None,
+                    solver_opts=self.solver_opts,
+                    problem_opts=opts,
                 )
             except SolverFailure:
                 if last:
@@ -212,8 +233,9 @@ class GelbrichSDP:
             return self
         sib = self.__dict__.setdefault("_siblings", {})
         if (n, l) not in sib:
-            sib[(n, l)] = GelbrichSDP(n, l, form=self.form, solver=self.solver, fallback=self.fallback,
-                                      solver_opts=self.solver_opts)
+            sib[(n, l)] = GelbrichSDP(
+                n, l, form=self.form, solver=self.solver, fallback=self.fallback, solver_opts=self.solver_opts
+            )
         return sib[(n, l)]
 
 

@@ -143,8 +143,12 @@ class _Dual:
             dWNW = dW @ N @ W
             dZ = 2.0 * gamma * dg * (WN @ W) + gamma * gamma * (dWNW + dWNW.T)
             dgK = 2.0 * (dK @ Z[n:, n:] + K @ dZ[n:, n:] - dZ[:n, n:])
-            dgg = (2.0 * dg * float(np.trace(WN)) + 2.0 * gamma * float(np.sum(dW * N))
-                   - 2.0 * gamma * dg * float(np.sum(WN * W.T)) - 2.0 * gamma * gamma * float(np.trace(dWNW)))
+            dgg = (
+                2.0 * dg * float(np.trace(WN))
+                + 2.0 * gamma * float(np.sum(dW * N))
+                - 2.0 * gamma * dg * float(np.sum(WN * W.T))
+                - 2.0 * gamma * gamma * float(np.trace(dWNW))
+            )
             H[:, j] = np.concatenate([dgK.ravel(), [dgg]])
         return symmetrize(H)
 
@@ -297,6 +301,11 @@ def gelbrich_minimax(
         )
     J, _, _, Z, f = parts
     return GelbrichMinimax(
-        gain=K, value=f * c, multiplier=gamma, worst_cov=Z * c, error_moment=symmetrize(J @ Z @ J.T) * c,
-        iterations=it, gradient_norm=float(np.linalg.norm(grad)),
+        gain=K,
+        value=f * c,
+        multiplier=gamma,
+        worst_cov=Z * c,
+        error_moment=symmetrize(J @ Z @ J.T) * c,
+        iterations=it,
+        gradient_norm=float(np.linalg.norm(grad)),
     )

@@ -143,13 +143,15 @@ class MaxminSDP:
         self.Y = cp.Variable((n, l), name="Y")  # = Sigma_x H0^T
         self.V = cp.Variable((l, l), name="V")  # = Sigma_v L0^{-T}
         B = self.A0 @ self.Y - self.K0 @ self.V
-        objective = (
-            cp.trace(self.W1 @ self.x.S) + cp.trace(self.W2 @ self.v.S) - self.w @ cp.diag(self.E)
+        objective = cp.trace(self.W1 @ self.x.S) + cp.trace(self.W2 @ self.v.S) - self.w @ cp.diag(self.E)
+        constraints = (
+            self.x.constraints
+            + self.v.constraints
+            + [
+                self.Y == self.x.S @ self.H0.T,
+                self.V == self.v.S @ self.Li0.T,
+            ]
         )
-        constraints = self.x.constraints + self.v.constraints + [
-            self.Y == self.x.S @ self.H0.T,
-            self.V == self.v.S @ self.Li0.T,
-        ]
         if p:
             self.F = cp.Parameter((l, p), name="L0inv_C_G")
             self.Lam = cp.Variable((n, p), name="Lambda")

@@ -211,10 +211,7 @@ class MinimaxEpigraphSDP:
             self.F = cp.Parameter((l, p), name="C_G")
             constraints.append(self.K @ self.F == self.G)
         objective = (
-            self.theta2x * cp.trace(self.Xi[:n, :n])
-            + self.theta2v * cp.trace(self.Xi[n:, n:])
-            + self.a_x
-            + self.a_v
+            self.theta2x * cp.trace(self.Xi[:n, :n]) + self.theta2v * cp.trace(self.Xi[n:, n:]) + self.a_x + self.a_v
         )
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
 

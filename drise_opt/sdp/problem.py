@@ -106,8 +106,15 @@ def worst_case(
     if js is None and is_moment_set(sx) and is_moment_set(sv):
         return closed_form.worst_case(K, P, C, R, sx, sv, L_P=L_P, L_R=L_R)
     P, C, R = (np.asarray(a, dtype=float) for a in (P, C, R))
-    sdp = SetsSDP(P.shape[0], R.shape[0], state_set=_nominal_or(sx), noise_set=_nominal_or(sv),
-                  joint_set=js, solver=solver, fallback=fallback)
+    sdp = SetsSDP(
+        P.shape[0],
+        R.shape[0],
+        state_set=_nominal_or(sx),
+        noise_set=_nominal_or(sv),
+        joint_set=js,
+        solver=solver,
+        fallback=fallback,
+    )
     return sdp.worst_case(np.asarray(K, dtype=float), P, C, R)
 
 
@@ -208,9 +215,7 @@ class MinimaxProblem:
         if not 0 <= p <= l:
             raise DimensionError(f"p must satisfy 0 <= p <= l = {l}, got p = {p}")
         if not isinstance(maxmin, str) or maxmin not in MAXMIN_MODES:
-            raise ParameterRangeError(
-                f"maxmin must be one of {', '.join(map(repr, MAXMIN_MODES))}, got {maxmin!r}"
-            )
+            raise ParameterRangeError(f"maxmin must be one of {', '.join(map(repr, MAXMIN_MODES))}, got {maxmin!r}")
         if (
             isinstance(check_rtol, bool)
             or not isinstance(check_rtol, (int, float, np.floating))
@@ -311,9 +316,7 @@ class MinimaxProblem:
         if G is None and self.p:
             raise DimensionError(f"G of shape ({self.n}, {self.p}) is required (built with p = {self.p})")
         if G is not None and self.p == 0 and np.asarray(G).size:
-            raise DimensionError(
-                f"G must be None for a problem built with p = 0, got shape {np.asarray(G).shape}"
-            )
+            raise DimensionError(f"G must be None for a problem built with p = 0, got shape {np.asarray(G).shape}")
         data = prepare_data(P, C, R, G, n=self.n, l=self.l, p=self.p)
         if js is None and is_moment_set(sx) and is_moment_set(sv):
             return self._solve_data(data, sx, sv)
@@ -346,10 +349,15 @@ class MinimaxProblem:
         if joint_set is None and state_set is None and noise_set is None:
             joint_set = self.joint_set
         return worst_case(
-            K, P, C, R,
+            K,
+            P,
+            C,
+            R,
             self.state_set if state_set is None else state_set,
             self.noise_set if noise_set is None else noise_set,
-            joint_set=joint_set, solver=self.solver, fallback=self.fallback,
+            joint_set=joint_set,
+            solver=self.solver,
+            fallback=self.fallback,
         )
 
     def _solve_sets(self, data: SdpData, sx, sv, js) -> MinimaxResult:
@@ -371,9 +379,17 @@ class MinimaxProblem:
         """
         P, C, R, G = data.caller
         Gc = G if self.p else None
-        sdp = SetsSDP(self.n, self.l, self.p, state_set=_nominal_or(sx), noise_set=_nominal_or(sv),
-                      joint_set=js, solver=self.solver, fallback=self.fallback,
-                      solver_opts=self.solver_opts)
+        sdp = SetsSDP(
+            self.n,
+            self.l,
+            self.p,
+            state_set=_nominal_or(sx),
+            noise_set=_nominal_or(sv),
+            joint_set=js,
+            solver=self.solver,
+            fallback=self.fallback,
+            solver_opts=self.solver_opts,
+        )
         xm, Kxm = sdp.maxmin(P, C, R, Gc, lifted=False)
         if any(sdp.has_mean_balls):
             sp, K = sdp.maxmin(P, C, R, Gc, lifted=True)
@@ -393,10 +409,18 @@ class MinimaxProblem:
                     f"min-max result failed its consistency checks (check_rtol = {self.check_rtol:g}): the "
                     f"Gelbrich dual's worst case {v:.10g} of its gain differs from the worst-case SDP's "
                     f"{check.value:.10g} by {abs(check.value - v) / abs(v):.2e} relative",
-                    status="inconsistent", solver=solver)
+                    status="inconsistent",
+                    solver=solver,
+                )
             n, Z = self.n, polished.worst_cov
-            wc = SetWorstCase(value=v, state_shift=np.zeros(n), noise_shift=np.zeros(self.l),
-                              state_cov=Z[:n, :n], noise_cov=Z[n:, n:], error_moment=polished.error_moment)
+            wc = SetWorstCase(
+                value=v,
+                state_shift=np.zeros(n),
+                noise_shift=np.zeros(self.l),
+                state_cov=Z[:n, :n],
+                noise_cov=Z[n:, n:],
+                error_moment=polished.error_moment,
+            )
         else:
             source = "saddle"
             K_mult = sdp.multiplier_gain  # of the SDP that gave K
@@ -413,22 +437,37 @@ class MinimaxProblem:
         v, tol = wc.value, self.check_rtol * abs(wc.value)
         found = []
         if abs(sp.value - v) > tol:
-            found.append(f"saddle-point SDP optimum {sp.value:.10g} differs from the exact worst case "
-                         f"J(K) = {v:.10g} of its gain by {abs(sp.value - v) / abs(v):.2e} relative")
+            found.append(
+                f"saddle-point SDP optimum {sp.value:.10g} differs from the exact worst case "
+                f"J(K) = {v:.10g} of its gain by {abs(sp.value - v) / abs(v):.2e} relative"
+            )
         if xm.value > v + tol:
             found.append(f"max-min value {xm.value:.10g} exceeds the min-max value {v:.10g}")
         if found:
-            raise SolverFailure("min-max result failed its consistency checks (check_rtol = "
-                                f"{self.check_rtol:g}): " + "; ".join(found),
-                                status="inconsistent", solver=solver)
+            raise SolverFailure(
+                f"min-max result failed its consistency checks (check_rtol = {self.check_rtol:g}): " + "; ".join(found),
+                status="inconsistent",
+                solver=solver,
+            )
         return MinimaxResult(
-            gain=K, minimax_value=v, maxmin_value=xm.value, gap=v - xm.value,
-            worst_state_cov=wc.state_cov, worst_noise_cov=wc.noise_cov,
-            worst_state_shift=wc.state_shift, worst_noise_shift=wc.noise_shift,
-            posterior_cov=wc.error_moment, status=sp.status,
+            gain=K,
+            minimax_value=v,
+            maxmin_value=xm.value,
+            gap=v - xm.value,
+            worst_state_cov=wc.state_cov,
+            worst_noise_cov=wc.noise_cov,
+            worst_state_shift=wc.state_shift,
+            worst_noise_shift=wc.noise_shift,
+            posterior_cov=wc.error_moment,
+            status=sp.status,
             solve_time=xm.solve_time + (sp.solve_time if sp is not xm else 0.0),
-            maxmin_gain=Kxm, maxmin_state_cov=xm.state_cov, maxmin_noise_cov=xm.noise_cov,
-            lifted_maxmin_value=sp.value, solver=solver, sdp_value=sp.value, gain_source=source,
+            maxmin_gain=Kxm,
+            maxmin_state_cov=xm.state_cov,
+            maxmin_noise_cov=xm.noise_cov,
+            lifted_maxmin_value=sp.value,
+            solver=solver,
+            sdp_value=sp.value,
+            gain_source=source,
         )
 
     def _unbiased(self, K: np.ndarray, data: SdpData) -> np.ndarray:
@@ -502,9 +541,7 @@ class MinimaxProblem:
 
         minimax_value = wc.value
         sdp_value = mm.value * data.scale
-        solver = used_mm if used_mm == used_xm or used_xm == "closed_form" else (
-            f"minimax={used_mm}, maxmin={used_xm}"
-        )
+        solver = used_mm if used_mm == used_xm or used_xm == "closed_form" else (f"minimax={used_mm}, maxmin={used_xm}")
         self._check_consistency(
             minimax_value=minimax_value,
             sdp_value=sdp_value,
@@ -587,15 +624,15 @@ class MinimaxProblem:
                 )
         if found:
             raise SolverFailure(
-                "min-max result failed its consistency checks (check_rtol = "
-                f"{self.check_rtol:g}): " + "; ".join(found),
+                f"min-max result failed its consistency checks (check_rtol = {self.check_rtol:g}): " + "; ".join(found),
                 status="inconsistent",
                 solver=solver,
             )
 
 
-def _gelbrich_polish(js: AmbiguitySet | None, P: np.ndarray, C: np.ndarray, R: np.ndarray,
-                     K: np.ndarray) -> GelbrichMinimax | None:
+def _gelbrich_polish(
+    js: AmbiguitySet | None, P: np.ndarray, C: np.ndarray, R: np.ndarray, K: np.ndarray
+) -> GelbrichMinimax | None:
     """For a joint :class:`~drise_opt.ambiguity.WassersteinSet` (described by its own constraints)
     around a definite nominal: the min-max gain by Newton on the Gelbrich dual, started at the
     SDP's gain ``K`` (:mod:`drise_opt.sdp.gelbrich_dual`); ``None`` for any other set."""
@@ -680,11 +717,8 @@ def solve_minimax(
         p = Garr.shape[1]
         G = Garr if p else None
     if p > Rarr.shape[0]:
-        raise RankConditionError(
-            f"rank(C @ G) = p needs p <= l, got p = {p} > l = {Rarr.shape[0]}"
-        )
+        raise RankConditionError(f"rank(C @ G) = p needs p <= l, got p = {p} > l = {Rarr.shape[0]}")
     prob = MinimaxProblem(
-        Parr.shape[0], Rarr.shape[0], p, state_set, noise_set, joint_set=joint_set, solver=solver,
-        **kwargs
+        Parr.shape[0], Rarr.shape[0], p, state_set, noise_set, joint_set=joint_set, solver=solver, **kwargs
     )
     return prob.solve(Parr, C, Rarr, G)

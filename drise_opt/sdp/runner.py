@@ -153,9 +153,7 @@ def _bad_option(solver: str, opts: Mapping[str, Any], user: Mapping[str, Any], e
     )
 
 
-def _attempt(
-    problem: cp.Problem, solver: str, merged: Mapping[str, Any], warm_start: bool
-) -> tuple[str, str, float]:
+def _attempt(problem: cp.Problem, solver: str, merged: Mapping[str, Any], warm_start: bool) -> tuple[str, str, float]:
     t0 = time.perf_counter()
     detail = ""
     try:
@@ -282,8 +280,7 @@ def run_problem(
         if status2 == cp.OPTIMAL:
             return RunInfo(status2, fallback, elapsed, False)
         raise SolverFailure(
-            f"{what} not solved to optimality: {first}; fallback {fallback} returned "
-            f"{status2!r}{detail2}",
+            f"{what} not solved to optimality: {first}; fallback {fallback} returned {status2!r}{detail2}",
             status=status2,
             solver=fallback,
         )

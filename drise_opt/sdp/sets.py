@@ -134,8 +134,10 @@ class SetsSDP:
         if self.joint_set is not None:
             b = bool(self.joint_set.has_mean_ball)
             return b, b
-        return (self.state_set is not None and bool(self.state_set.has_mean_ball),
-                self.noise_set is not None and bool(self.noise_set.has_mean_ball))
+        return (
+            self.state_set is not None and bool(self.state_set.has_mean_ball),
+            self.noise_set is not None and bool(self.noise_set.has_mean_ball),
+        )
 
     # ------------------------------------------------------------------ building blocks
     def _moments(self, P, C, R, lifted: bool):
@@ -191,12 +193,23 @@ class SetsSDP:
             last = i == len(ladder) - 1
             opts = None
             if tol is not None:
-                opts = {"CLARABEL": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol,
-                                     "chordal_decomposition_enable": False}}
+                opts = {
+                    "CLARABEL": {
+                        "tol_gap_abs": tol,
+                        "tol_gap_rel": tol,
+                        "tol_feas": tol,
+                        "chordal_decomposition_enable": False,
+                    }
+                }
             try:
-                return run_problem(problem, what=what, solver=self.solver,
-                                   fallback=self.fallback if last else None,
-                                   solver_opts=self.solver_opts, problem_opts=opts)
+                return run_problem(
+                    problem,
+                    what=what,
+                    solver=self.solver,
+                    fallback=self.fallback if last else None,
+                    solver_opts=self.solver_opts,
+                    problem_opts=opts,
+                )
             except SolverFailure:
                 if last:
                     raise
@@ -216,9 +229,17 @@ class SetsSDP:
             sx = symmetrize(np.asarray(Sx.value)) * scale
             sv = symmetrize(np.asarray(Sv.value)) * scale
             dx, dv = _top_shift(Dx, scale, n), _top_shift(Dv, scale, l)
-        return SetSolution(value=float(value) * scale, moment=Mv, state_cov=sx, noise_cov=sv,
-                           state_shift=dx, noise_shift=dv, status=info.status, solver=info.solver,
-                           solve_time=time.perf_counter() - t0)
+        return SetSolution(
+            value=float(value) * scale,
+            moment=Mv,
+            state_cov=sx,
+            noise_cov=sv,
+            state_shift=dx,
+            noise_shift=dv,
+            status=info.status,
+            solver=info.solver,
+            solve_time=time.perf_counter() - t0,
+        )
 
     # ------------------------------------------------------------------ the three problems
     def worst_case(self, K: np.ndarray, P, C, R) -> SetWorstCase:
@@ -232,9 +253,14 @@ class SetsSDP:
         info = self._run(prob, "worst-case SDP of a given gain")
         sol = self._solution(prob.value, M, handles, scale, info, t0)
         Em = symmetrize(J @ sol.moment @ J.T)
-        return SetWorstCase(value=float(np.trace(Em)), state_shift=sol.state_shift,
-                            noise_shift=sol.noise_shift, state_cov=sol.state_cov,
-                            noise_cov=sol.noise_cov, error_moment=Em)
+        return SetWorstCase(
+            value=float(np.trace(Em)),
+            state_shift=sol.state_shift,
+            noise_shift=sol.noise_shift,
+            state_cov=sol.state_cov,
+            noise_cov=sol.noise_cov,
+            error_moment=Em,
+        )
 
     def maxmin(self, P, C, R, G=None, *, lifted: bool = False) -> tuple[SetSolution, np.ndarray]:
         """``lifted=False``: the max-min SDP (mean-free members); ``True``: the saddle-point SDP.
@@ -271,8 +297,7 @@ class SetsSDP:
                 self.multiplier_gain = -Z[:n, n:] / z11
 
         if not np.all(np.isfinite(K)):
-            raise SolverFailure("the SDP's moment gives no finite gain", status="inconsistent",
-                                solver=info.solver)
+            raise SolverFailure("the SDP's moment gives no finite gain", status="inconsistent", solver=info.solver)
         return sol, K
 
 
@@ -329,7 +354,9 @@ def largest_trace_member(
             raise SolverFailure(
                 f"largest-trace member of the KL ball: the KKT polish's trace {t_kkt * c:.10g} differs "
                 f"from the SDP's optimum {t_sdp * c:.10g} by {abs(t_kkt - t_sdp) / abs(t_kkt):.2e} relative",
-                status="inconsistent", solver=solver)
+                status="inconsistent",
+                solver=solver,
+            )
         S_sdp = S_kkt
     return symmetrize(S_sdp * c)
 

@@ -105,8 +105,9 @@ class NoiseCentricSolution:
     tolerance: float | None = None
 
 
-def unbiased_posterior(P_pred: np.ndarray, C: np.ndarray, Sigma_v: np.ndarray,
-                       G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def unbiased_posterior(
+    P_pred: np.ndarray, C: np.ndarray, Sigma_v: np.ndarray, G: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Minimum-variance (unbiased when ``G`` is given) gain and posterior for a prior and noise.
 
     Parameters
@@ -147,9 +148,19 @@ class NoiseCentricSDP:
         solves the SDPs (to check them against that closed form).
     """
 
-    def __init__(self, A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, sets: NoiseCentricSet,
-                 G: np.ndarray | None = None, *, solver: str = "CLARABEL", fallback: str | None = "SCS",
-                 closed_form: bool = True) -> None:
+    def __init__(
+        self,
+        A: np.ndarray,
+        C: np.ndarray,
+        Q: np.ndarray,
+        R: np.ndarray,
+        sets: NoiseCentricSet,
+        G: np.ndarray | None = None,
+        *,
+        solver: str = "CLARABEL",
+        fallback: str | None = "SCS",
+        closed_form: bool = True,
+    ) -> None:
         if not isinstance(sets, NoiseCentricSet):
             raise ParameterRangeError(f"sets must be a NoiseCentricSet, got {type(sets).__name__}")
         A, C, Q, R = (np.asarray(M, dtype=float) for M in (A, C, Q, R))
@@ -202,8 +213,15 @@ class NoiseCentricSDP:
         c = self.scale
         if Sw.value is None or Sv.value is None:  # pragma: no cover - run_problem raises first
             raise SolverFailure(f"the {what} returned no solution", status=info.status, solver=info.solver)
-        return (symmetrize(np.asarray(Sw.value)) * c, symmetrize(np.asarray(Sv.value)) * c,
-                symmetrize(np.asarray(X.value)) * c, float(prob.value) * c, info, time.perf_counter() - t0, tol)
+        return (
+            symmetrize(np.asarray(Sw.value)) * c,
+            symmetrize(np.asarray(Sv.value)) * c,
+            symmetrize(np.asarray(X.value)) * c,
+            float(prob.value) * c,
+            info,
+            time.perf_counter() - t0,
+            tol,
+        )
 
     #: Clarabel tolerances tried in turn, then the fallback. The last, 1e-7 (about MOSEK's default
     #: relative gap, the solver of the papers), is needed by ill-conditioned nominal covariances
@@ -217,8 +235,9 @@ class NoiseCentricSDP:
             last = i == len(ladder) - 1
             opts = None if tol is None else {"CLARABEL": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol}}
             try:
-                info = run_problem(prob, what=what, solver=self.solver, fallback=self.fallback if last else None,
-                                   problem_opts=opts)
+                info = run_problem(
+                    prob, what=what, solver=self.solver, fallback=self.fallback if last else None, problem_opts=opts
+                )
                 return info, (tol if info.solver == "CLARABEL" else None)
             except SolverFailure:
                 if last:
@@ -245,8 +264,9 @@ class NoiseCentricSDP:
             info_status, info_solver = info.status, info.solver
         P_pred = symmetrize(propagated + Sw)
         K, P = unbiased_posterior(P_pred, self.C, Sv, self.G)
-        return NoiseCentricSolution(Sw, Sv, P_pred, P, K, float(np.trace(P)), sdp_value, info_status, info_solver, dt,
-                                    used)
+        return NoiseCentricSolution(
+            Sw, Sv, P_pred, P, K, float(np.trace(P)), sdp_value, info_status, info_solver, dt, used
+        )
 
     def stationary(self, *, tol: float = 1e-14, max_iter: int = 10_000) -> NoiseCentricSolution:
         """The stationary SDP: the constant robust gain against stationary noise covariances.
@@ -293,7 +313,8 @@ class NoiseCentricSDP:
                 return X
         raise NumericalError(
             f"the robust Riccati recursion for the least-favourable noise did not converge within {max_iter} "
-            f"steps (last relative step {step:.3g}); the stationary solution may not exist")
+            f"steps (last relative step {step:.3g}); the stationary solution may not exist"
+        )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -328,8 +349,9 @@ class ConvergenceRadii:
     horizon: int
 
 
-def convergence_radii(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, *, horizon: int = 8,
-                      kalman_steps: int = 20) -> ConvergenceRadii:
+def convergence_radii(
+    A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, *, horizon: int = 8, kalman_steps: int = 20
+) -> ConvergenceRadii:
     """The papers' sufficient radius bounds for convergence of the per-step DR Riccati iteration.
 
     Evaluated as the authors' convergence scripts of both papers evaluate them (the formulas are
@@ -375,8 +397,10 @@ def convergence_radii(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray
     Q, R = symmetrize(Q), symmetrize(R)
     for name, M in (("Q", Q), ("R", R)):
         if not float(np.linalg.eigvalsh(M)[0]) > 0.0:
-            raise ParameterRangeError(f"{name} must be positive definite for the convergence bounds "
-                                      f"(smallest eigenvalue {float(np.linalg.eigvalsh(M)[0]):.3g})")
+            raise ParameterRangeError(
+                f"{name} must be positive definite for the convergence bounds "
+                f"(smallest eigenvalue {float(np.linalg.eigvalsh(M)[0]):.3g})"
+            )
     Bq, Rc = np.linalg.cholesky(Q), np.linalg.cholesky(R)
     powers = [np.eye(n)]
     for _ in range(T):
@@ -391,8 +415,8 @@ def convergence_radii(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray
     for i in range(T):
         for j in range(i + 1, T):
             blk = powers[j - i - 1] @ Bq
-            L[i * n:(i + 1) * n, j * n:(j + 1) * n] = blk
-            H[i * l:(i + 1) * l, j * n:(j + 1) * n] = C @ blk
+            L[i * n : (i + 1) * n, j * n : (j + 1) * n] = blk
+            H[i * l : (i + 1) * l, j * n : (j + 1) * n] = C @ blk
     DD = D @ D.T
     G = L @ np.linalg.solve(np.eye(T * n) + H.T @ np.linalg.solve(DD, H), L.T)
     G = symmetrize(G)
@@ -418,14 +442,14 @@ def convergence_radii(A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray
     sC = float(np.linalg.norm(C, 2))
     sAp = float(np.linalg.norm(np.linalg.pinv(A), 2))
     lw, lv = np.linalg.eigvalsh(Q), np.linalg.eigvalsh(R)
-    delta = 1.0 / float(lw[0]) + sC ** 2 / float(lv[0])
+    delta = 1.0 / float(lw[0]) + sC**2 / float(lv[0])
     phi_x = phi_v = 0.5 * phi
     if phi_x >= delta:
         phi_x = delta - 1e-9
         phi_v = phi - phi_x
     vmin, vmax, wmax = float(lv[0]), float(lv[-1]), float(lw[-1])
-    theta_v = math.sqrt(vmax + phi_v * vmin ** 2 / (sC ** 2 + phi_v * vmin)) - math.sqrt(vmax)
-    theta_w = math.sqrt(wmax + phi_x / (sAp ** 2 * delta * (delta - phi_x))) - math.sqrt(wmax)
+    theta_v = math.sqrt(vmax + phi_v * vmin**2 / (sC**2 + phi_v * vmin)) - math.sqrt(vmax)
+    theta_w = math.sqrt(wmax + phi_x / (sAp**2 * delta * (delta - phi_x))) - math.sqrt(wmax)
     P = Q.copy()
     for _ in range(steps):
         S = C @ P @ C.T + R

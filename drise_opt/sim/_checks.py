@@ -31,5 +31,3 @@ def covariance(name: str, value: ArrayLike, n: int) -> np.ndarray:
         raise DimensionError(f"{name} must have shape ({n}, {n}), got {a.shape}")
     check_symmetric_psd(name, a)
     return symmetrize(a)
-
-

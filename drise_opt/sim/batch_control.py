@@ -98,8 +98,9 @@ def _padded(ref: ReferencePath, pad: int) -> tuple[np.ndarray, np.ndarray, float
     return hit[2], hit[3], hit[4]
 
 
-def _full_window(xp: np.ndarray, yp: np.ndarray, px: np.ndarray, py: np.ndarray, start: np.ndarray,
-                 width: int) -> tuple[np.ndarray, np.ndarray]:
+def _full_window(
+    xp: np.ndarray, yp: np.ndarray, px: np.ndarray, py: np.ndarray, start: np.ndarray, width: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Squared distances (L, width) from ``(px, py)`` to the samples ``start .. start + width - 1`` of
     the padded path, computed as the scalar search does, and their first argmin."""
     dx = np.lib.stride_tricks.sliding_window_view(xp, width)[start]
@@ -126,14 +127,14 @@ def _clearance(xp: np.ndarray, yp: np.ndarray, n: int, width: int, lo: int, hi: 
         return hit[1]
     if len(_CLEAR) >= 8:
         _CLEAR.clear()
-    far = np.r_[0:lo, hi + 1:width]
+    far = np.r_[0:lo, hi + 1 : width]
     Wx = np.lib.stride_tricks.sliding_window_view(xp, width)[:n]
     Wy = np.lib.stride_tricks.sliding_window_view(yp, width)[:n]
     T = np.empty((n, hi - lo + 1))
     for c in range(0, n, 128):
         sl = slice(c, c + 128)
-        dx = Wx[sl, lo:hi + 1, None] - Wx[sl, None, far]
-        dy = Wy[sl, lo:hi + 1, None] - Wy[sl, None, far]
+        dx = Wx[sl, lo : hi + 1, None] - Wx[sl, None, far]
+        dy = Wy[sl, lo : hi + 1, None] - Wy[sl, None, far]
         T[sl] = np.min(np.sqrt(dx * dx + dy * dy), axis=2) if far.size else np.inf
     _CLEAR[key] = (xp, T)
     return T
@@ -147,9 +148,20 @@ def _ties(d2: np.ndarray, jj: np.ndarray, rows: np.ndarray, offset: np.ndarray |
         ties[int(rows[t])] = off[t] + np.flatnonzero(d2[t] == mins[t])
 
 
-def _window_argmin(xp: np.ndarray, yp: np.ndarray, chord: float, px: np.ndarray, py: np.ndarray,
-                   start: np.ndarray, width: int, *, block: int = COARSE_BLOCK, centre: int | None = None,
-                   n: int | None = None, reach: int = LOCAL_REACH) -> tuple[np.ndarray, dict]:
+def _window_argmin(
+    xp: np.ndarray,
+    yp: np.ndarray,
+    chord: float,
+    px: np.ndarray,
+    py: np.ndarray,
+    start: np.ndarray,
+    width: int,
+    *,
+    block: int = COARSE_BLOCK,
+    centre: int | None = None,
+    n: int | None = None,
+    reach: int = LOCAL_REACH,
+) -> tuple[np.ndarray, dict]:
     """Offset (in the window) of the first nearest sample of each window; exact, in up to three stages.
 
     1. Local (with ``centre``, the hint's offset in the window, and ``n``, the path's sample count):
@@ -217,8 +229,9 @@ def _window_argmin(xp: np.ndarray, yp: np.ndarray, chord: float, px: np.ndarray,
     return j, ties
 
 
-def project_batch(ref: ReferencePath, p: np.ndarray, hint: np.ndarray, *, back: float = 10.0,
-                  ahead: float = 30.0) -> BatchProjection:
+def project_batch(
+    ref: ReferencePath, p: np.ndarray, hint: np.ndarray, *, back: float = 10.0, ahead: float = 30.0
+) -> BatchProjection:
     """Closest path points to positions ``p`` (L, 2), as ``ref.project`` per row.
 
     ``hint`` (L,) is each vehicle's previous index, ``-1`` for a search of the whole path.
@@ -284,8 +297,9 @@ def project_batch(ref: ReferencePath, p: np.ndarray, hint: np.ndarray, *, back: 
     return BatchProjection(i, s, x, y, heading, curv, speed, cte)
 
 
-def pure_pursuit_pi_batch(x_hat: np.ndarray, ref: ReferencePath, state: BatchControllerState,
-                          params: PurePursuitPI) -> tuple[np.ndarray, BatchControllerState]:
+def pure_pursuit_pi_batch(
+    x_hat: np.ndarray, ref: ReferencePath, state: BatchControllerState, params: PurePursuitPI
+) -> tuple[np.ndarray, BatchControllerState]:
     """The control law of :class:`~drise_opt.sim.controllers.PurePursuitPI` for L vehicles.
 
     Parameters

@@ -202,9 +202,19 @@ def simulate_batch(
     ptr = np.full((Lp, T + 1), np.nan, dtype=np.float32)
     keep = [int(np.flatnonzero(run_ids == r)[0]) for r in keep_runs if np.any(run_ids == r)]
     kl = np.array([m * R + j for m in range(M) for j in keep], dtype=int)
-    rec = {name: np.full((kl.size,) + shp, np.nan) for name, shp in
-           (("x_plant", (T + 1, plant.n_state)), ("x", (T + 1, 4)), ("y", (T + 1, 4)), ("u", (T, 2)),
-            ("x_hat", (T + 1, 4)), ("d_hat", (T, 2)), ("p_trace", (T + 1,)), ("pd_trace", (T,)))}
+    rec = {
+        name: np.full((kl.size,) + shp, np.nan)
+        for name, shp in (
+            ("x_plant", (T + 1, plant.n_state)),
+            ("x", (T + 1, 4)),
+            ("y", (T + 1, 4)),
+            ("u", (T, 2)),
+            ("x_hat", (T + 1, 4)),
+            ("d_hat", (T, 2)),
+            ("p_trace", (T + 1,)),
+            ("pd_trace", (T,)),
+        )
+    }
     Dh = np.full((Lp, 2), np.nan)
     Ptr = np.full(Lp, np.nan)
     Pdtr = np.full(Lp, np.nan)
@@ -226,7 +236,7 @@ def simulate_batch(
         # cross-track error of the true position (every row 0..T, as cross_track_errors)
         pr = project_batch(reference, Xe[:, :2], ct_hint)
         ct_hint = np.where(alive, pr.index, ct_hint)
-        sse_ct += np.where(alive, pr.cross_track ** 2, 0.0)
+        sse_ct += np.where(alive, pr.cross_track**2, 0.0)
         if k >= 1:
             for mi, name in enumerate(methods):
                 sl = slice(mi * R, (mi + 1) * R)
@@ -301,6 +311,18 @@ def simulate_batch(
         examples[(methods[m], int(run_ids[j]))] = ClosedLoopResult(dt=dt, d=D[j], **res)
     shape = lambda a: a.reshape((M, R) + a.shape[1:])  # noqa: E731
     return BatchLoopResult(
-        methods, run_ids, float(dt), shape(state), shape(comp), shape(nan(din)), shape(nan(dcomp)), shape(ctr),
-        shape(failed_step), shape(failure.astype(str)), shape(xerr), shape(derr), shape(ptr), examples,
+        methods,
+        run_ids,
+        float(dt),
+        shape(state),
+        shape(comp),
+        shape(nan(din)),
+        shape(nan(dcomp)),
+        shape(ctr),
+        shape(failed_step),
+        shape(failure.astype(str)),
+        shape(xerr),
+        shape(derr),
+        shape(ptr),
+        examples,
     )

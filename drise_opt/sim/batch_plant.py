@@ -63,8 +63,11 @@ def _compile(name: str, args: list[ca.SX], out: ca.SX, jit: bool) -> tuple[ca.Fu
         try:
             return ca.Function(name, args, [out], jit_options()), True
         except Exception as exc:  # no C compiler, or it failed: CasADi's virtual machine instead
-            warnings.warn(f"CasADi jit compilation of {name} failed ({exc}); using the (slower) virtual machine",
-                          RuntimeWarning, stacklevel=3)
+            warnings.warn(
+                f"CasADi jit compilation of {name} failed ({exc}); using the (slower) virtual machine",
+                RuntimeWarning,
+                stacklevel=3,
+            )
     return ca.Function(name, args, [out]), False
 
 
@@ -264,8 +267,10 @@ class BatchPlant:
                 out[:, 3] = np.where(out[:, 3] < 0.0, 0.0, out[:, 3])
             spin = finite & (np.abs(out[:, 5]) > self.max_yaw_rate)
             for j in np.flatnonzero(spin):
-                failed[j] = (f"yaw rate {out[j, 5]:.3g} rad/s exceeds max_yaw_rate = {self.max_yaw_rate} "
-                             f"(the vehicle spun out; speed {out[j, 3]:.3g} m/s)")
+                failed[j] = (
+                    f"yaw rate {out[j, 5]:.3g} rad/s exceeds max_yaw_rate = {self.max_yaw_rate} "
+                    f"(the vehicle spun out; speed {out[j, 3]:.3g} m/s)"
+                )
         return out, failed.astype(str)
 
 

@@ -82,16 +82,20 @@ class ClosedLoopResult:
             object.__setattr__(self, name, a)
         T = self.u.shape[0]
         expect = {
-            "x": (T + 1, 4), "y": (T + 1, 4), "u": (T, 2), "d": (T, 2), "x_hat": (T + 1, 4),
-            "d_hat": (T, 2), "p_trace": (T + 1,), "pd_trace": (T,),
+            "x": (T + 1, 4),
+            "y": (T + 1, 4),
+            "u": (T, 2),
+            "d": (T, 2),
+            "x_hat": (T + 1, 4),
+            "d_hat": (T, 2),
+            "p_trace": (T + 1,),
+            "pd_trace": (T,),
         }
         for name, shape in expect.items():
             if getattr(self, name).shape != shape:
                 raise DimensionError(f"{name} must have shape {shape}, got {getattr(self, name).shape}")
         if self.x_plant.ndim != 2 or self.x_plant.shape[0] != T + 1:
-            raise DimensionError(
-                f"x_plant must have shape ({T + 1}, n_plant), got {self.x_plant.shape}"
-            )
+            raise DimensionError(f"x_plant must have shape ({T + 1}, n_plant), got {self.x_plant.shape}")
         object.__setattr__(self, "dt", positive("dt", self.dt))
 
     @property
@@ -153,9 +157,7 @@ def _optional(out: Any, name: str, shape: tuple[int, ...], k: int) -> np.ndarray
     if a.size == 0:
         return None
     if a.shape != shape:
-        raise DimensionError(
-            f"estimator output .{name} at time step {k} must have shape {shape}, got {a.shape}"
-        )
+        raise DimensionError(f"estimator output .{name} at time step {k} must have shape {shape}, got {a.shape}")
     return a
 
 
@@ -255,8 +257,11 @@ def simulate(
     if ctrl_dt is not None and not math.isclose(float(ctrl_dt), dt, rel_tol=1e-12):
         raise ParameterRangeError(f"controller.dt = {ctrl_dt} differs from dt = {dt}")
     if noise is not None:
-        given = [n for n, v in (("Qw", Qw), ("Rv", Rv), ("d_fn", d_fn), ("outliers", outliers),
-                                ("rng", rng)) if v is not None]
+        given = [
+            n
+            for n, v in (("Qw", Qw), ("Rv", Rv), ("d_fn", d_fn), ("outliers", outliers), ("rng", rng))
+            if v is not None
+        ]
         if given:
             raise ParameterRangeError(f"give either noise or {', '.join(given)}, not both")
         if not isinstance(noise, NoiseRealisation):
@@ -266,9 +271,7 @@ def simulate(
     else:
         if rng is None:
             if Qw is not None or Rv is not None or outliers is not None:
-                raise ParameterRangeError(
-                    "rng (a seed or Generator) is required when Qw, Rv or outliers is given"
-                )
+                raise ParameterRangeError("rng (a seed or Generator) is required when Qw, Rv or outliers is given")
             rng = 0  # nothing random is used
         noise = NoiseRealisation.draw(T, rng=rng, Qw=Qw, Rv=Rv, d_fn=d_fn, outliers=outliers)
 
@@ -297,8 +300,11 @@ def simulate(
     for k in range(T + 1):
         Y[k] = X[k] + noise.v[k] + noise.outliers[k]
         if k >= 1:
-            out = (estimator.step(Y[k].copy(), U[k - 1].copy(), truth=X[k].copy()) if wants_truth
-                   else estimator.step(Y[k].copy(), U[k - 1].copy()))
+            out = (
+                estimator.step(Y[k].copy(), U[k - 1].copy(), truth=X[k].copy())
+                if wants_truth
+                else estimator.step(Y[k].copy(), U[k - 1].copy())
+            )
             X_hat[k], D_hat[k - 1], P_tr[k], Pd_tr[k - 1] = _read_estimate(out, k)
         if k == T:
             break

@@ -138,8 +138,7 @@ class PurePursuitPI:
         nonnegative("ki", self.ki)
         if not real("a_min", self.a_min) < 0.0 < real("a_max", self.a_max):
             raise ParameterRangeError(
-                f"acceleration limits must satisfy a_min < 0 < a_max, got a_min={self.a_min}, "
-                f"a_max={self.a_max}"
+                f"acceleration limits must satisfy a_min < 0 < a_max, got a_min={self.a_min}, a_max={self.a_max}"
             )
         nonnegative("search_back", self.search_back)
         positive("search_ahead", self.search_ahead)

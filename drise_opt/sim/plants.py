@@ -97,9 +97,7 @@ class Plant(Protocol):
 
 def _check_method(method: str) -> str:
     if method not in SOLVE_IVP_METHODS and method not in ("RK4", "casadi"):
-        raise ParameterRangeError(
-            f"method must be one of {SOLVE_IVP_METHODS + ('RK4', 'casadi')}, got {method!r}"
-        )
+        raise ParameterRangeError(f"method must be one of {SOLVE_IVP_METHODS + ('RK4', 'casadi')}, got {method!r}")
     return method
 
 
@@ -139,16 +137,12 @@ def _integrate(f, x: np.ndarray, dt: float, method: str, rtol: float, atol: floa
         if method == "RK4":
             x_next = _rk4(f, x, dt / n_rk4, n_rk4)
         else:
-            sol = solve_ivp(
-                lambda t, z: f(z), (0.0, dt), x, method=method, rtol=rtol, atol=atol, max_step=dt
-            )
+            sol = solve_ivp(lambda t, z: f(z), (0.0, dt), x, method=method, rtol=rtol, atol=atol, max_step=dt)
             if sol.status != 0:
                 raise NumericalError(f"solve_ivp ({method}) failed over one step: {sol.message}")
             x_next = sol.y[:, -1]
     except (ValueError, OverflowError, ZeroDivisionError) as exc:  # e.g. math.cos(inf)
-        raise NumericalError(
-            f"plant dynamics failed while integrating from {x} ({type(exc).__name__}: {exc})"
-        ) from exc
+        raise NumericalError(f"plant dynamics failed while integrating from {x} ({type(exc).__name__}: {exc})") from exc
     if not np.all(np.isfinite(x_next)):
         raise NumericalError(f"plant state became non-finite: {x_next}")
     return x_next
@@ -175,9 +169,7 @@ def kinematic_rhs(x: np.ndarray, u: np.ndarray, l_r: float) -> np.ndarray:
     """
     _, _, psi, v = x
     beta, a = u
-    return np.array(
-        [v * math.cos(psi + beta), v * math.sin(psi + beta), v / l_r * math.sin(beta), a]
-    )
+    return np.array([v * math.cos(psi + beta), v * math.sin(psi + beta), v / l_r * math.sin(beta), a])
 
 
 @dataclass(frozen=True)
@@ -260,7 +252,12 @@ class KinematicPlant:
         if self.method == "casadi":
             return _casadi_step(self, "kinematic", x, u, dt, l_r=l_r)
         return _integrate(
-            lambda z: kinematic_rhs(z, u, l_r), x, dt, self.method, self.rtol, self.atol,
+            lambda z: kinematic_rhs(z, u, l_r),
+            x,
+            dt,
+            self.method,
+            self.rtol,
+            self.atol,
             self.rk4_substeps,
         )
 
@@ -409,9 +406,7 @@ class SingleTrackPlant:
         positive("max_yaw_rate", self.max_yaw_rate)
         for name in ("a", "b", "m", "I_z", "h_s"):
             if not hasattr(self.params, name):
-                raise ParameterRangeError(
-                    f"params must be commonroad VehicleParameters, missing attribute {name!r}"
-                )
+                raise ParameterRangeError(f"params must be commonroad VehicleParameters, missing attribute {name!r}")
         positive("params.b (l_r)", self.params.b)
 
     # -- geometry -----------------------------------------------------------------------------
@@ -500,8 +495,17 @@ class SingleTrackPlant:
         u = vector("u", u, 2)
         dt = positive("dt", dt)
         if self.method == "casadi":
-            return _casadi_step(self, "single-track", x, u, dt, params=self.params, k_delta=self.k_delta,
-                                allow_reverse=self.allow_reverse, max_yaw_rate=self.max_yaw_rate)
+            return _casadi_step(
+                self,
+                "single-track",
+                x,
+                u,
+                dt,
+                params=self.params,
+                k_delta=self.k_delta,
+                allow_reverse=self.allow_reverse,
+                max_yaw_rate=self.max_yaw_rate,
+            )
         delta_cmd = self.steering_command(float(u[0]))
         a_cmd = float(u[1])
         p = self.params
@@ -577,10 +581,8 @@ class SingleTrackPlant:
         delta_req = float(steering_from_slip(u[0], self.l_f, self.l_r))
         delta_cmd = self.steering_command(float(u[0]))
         rate_req = self.k_delta * (delta_cmd - float(x[2]))
-        rate = steering_constraints(float(x[2]), self._rate(delta_cmd, float(x[2])),
-                                    self.params.steering)
+        rate = steering_constraints(float(x[2]), self._rate(delta_cmd, float(x[2])), self.params.steering)
         acc = acceleration_constraints(float(x[3]), float(u[1]), self.params.longitudinal)
         if not self.allow_reverse and acc < 0.0 and x[3] <= 0.0:
             acc = 0.0
-        return SteeringSaturation(delta_req, delta_cmd, rate_req, float(rate), float(u[1]),
-                                  float(acc))
+        return SteeringSaturation(delta_req, delta_cmd, rate_req, float(rate), float(u[1]), float(acc))

@@ -489,7 +489,12 @@ def rounded_rectangle(
         return np.where(kd == 2, 1.0 / r, out)
 
     return path_from_curvature(
-        kappa, n * ds_eff, ds=ds_eff, closed=True, v_max=v_max, a_lat_max=a_lat_max,
+        kappa,
+        n * ds_eff,
+        ds=ds_eff,
+        closed=True,
+        v_max=v_max,
+        a_lat_max=a_lat_max,
         a_long_max=a_long_max,
     )
 

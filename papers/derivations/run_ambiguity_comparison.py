@@ -42,10 +42,12 @@ filters = {"KF": lambda: KalmanFilter(system, x0, P0)}
 for t2 in (1.05, 1.5, 3.0, 10.0):  # moment set alone (Sigma_x = theta2 P^-, no Huber clipping)
     filters[f"moment theta2x={t2:g}"] = lambda t2=t2: DRE(system, x0, P0, MomentSet(theta2=t2))
 filters["DRE theta2x=1.05, eps=0.05"] = lambda: DRE(  # the paper's DRE baseline (moment set + Huber)
-    system, x0, P0, MomentSet(theta2=1.05), MomentSet(), Contamination(0.05))
+    system, x0, P0, MomentSet(theta2=1.05), MomentSet(), Contamination(0.05)
+)
 for r in (0.02, 0.05, 0.1, 0.2, 0.5):
     filters[f"Wasserstein rho={r:g}"] = lambda r=r: WassersteinKalmanFilter(
-        system, x0, P0, radius=r, algorithm=args.algorithm)
+        system, x0, P0, radius=r, algorithm=args.algorithm
+    )
 for c in (1e-3, 1e-2, 0.1, 1.0):
     filters[f"KL c={c:g}"] = lambda c=c: KLRobustKalmanFilter(system, x0, P0, tolerance=c)
 
@@ -63,11 +65,12 @@ for run in range(args.runs):
         rmse[name][run] = np.sqrt(np.mean(np.sum(e * e, axis=1)))
         trP[name][run] = np.mean(np.trace(res.P, axis1=1, axis2=2))
 
-print(f"runs={args.runs} steps={args.steps} seed={args.seed} outliers={args.outliers} "
-      f"algorithm={args.algorithm}\n")
+print(f"runs={args.runs} steps={args.steps} seed={args.seed} outliers={args.outliers} algorithm={args.algorithm}\n")
 print("| filter | RMSE(x) | mean tr P | ms / step |")
 print("|---|---|---|---|")
 for name in filters:
     sd = rmse[name].std(ddof=1) if args.runs > 1 else 0.0
-    print(f"| {name} | {rmse[name].mean():.3f} ± {sd:.3f} | {trP[name].mean():.4f} | "
-          f"{1e3 * secs[name] / (args.runs * args.steps):.2f} |")
+    print(
+        f"| {name} | {rmse[name].mean():.3f} ± {sd:.3f} | {trP[name].mean():.4f} | "
+        f"{1e3 * secs[name] / (args.runs * args.steps):.2f} |"
+    )

@@ -90,38 +90,55 @@ def main() -> None:
     ours = " | ".join(f"ours, `{k}`" if k != "default" else "ours, default" for k in SETTINGS)
     out.append("| method | paper RMSE(x) | paper RMSE(d) | " + ours + " |")
     out.append("|---|---|---|" + "---|" * len(SETTINGS))
-    paper = {"DRISE": ("14.21", "7.48"), "ISE": ("29.30", "8.40"), "DRE": ("47.37", "–"), "KF": ("69.23", "–"),
-             "measurement only": ("–", "–")}
+    paper = {
+        "DRISE": ("14.21", "7.48"),
+        "ISE": ("29.30", "8.40"),
+        "DRE": ("47.37", "–"),
+        "KF": ("69.23", "–"),
+        "measurement only": ("–", "–"),
+    }
     for m in MAIN_METHODS:
         cells = [_cell(per, m) for _, per in loaded.values()]
         out.append(f"| {m} | {paper[m][0]} | {paper[m][1]} | " + " | ".join(cells) + " |")
     out.append("\n(cells: RMSE(x) / RMSE(d), mean ± 95 % CI half-width over the runs that did not fail)\n")
-    out.append("Paired differences of RMSE(x), method minus DRISE (negative: better than DRISE; bold: the "
-               "95 % CI excludes 0):\n")
+    out.append(
+        "Paired differences of RMSE(x), method minus DRISE (negative: better than DRISE; bold: the "
+        "95 % CI excludes 0):\n"
+    )
     out.append("| method − DRISE | " + " | ".join(SETTINGS) + " |")
     out.append("|---|" + "---|" * len(SETTINGS))
     for m in MAIN_METHODS[1:]:
         out.append(f"| {m} | " + " | ".join(_paired(per, m, "DRISE") for _, per in loaded.values()) + " |")
-    out.append("\nPaired difference of RMSE(d), ISE minus DRISE: "
-               + ", ".join(f"{k}: {_paired(per, 'ISE', 'DRISE', 'rmse_d')}" for k, (_, per) in loaded.items()) + "\n")
+    out.append(
+        "\nPaired difference of RMSE(d), ISE minus DRISE: "
+        + ", ".join(f"{k}: {_paired(per, 'ISE', 'DRISE', 'rmse_d')}" for k, (_, per) in loaded.items())
+        + "\n"
+    )
 
     clip = {k: _load(v) for k, v in CLIP_SETTINGS.items()}
     runs = sorted({r for r, _ in clip.values()})
     out.append(f"## Clipping Step 2 as well ({'/'.join(map(str, runs))} runs per setting)\n")
-    out.append("| setting | DRISE | DRE | DRISE (clip d) | clip d − DRISE, RMSE(x) | clip d − DRISE, RMSE(d) "
-               "| clip d − DRE, RMSE(x) |")
+    out.append(
+        "| setting | DRISE | DRE | DRISE (clip d) | clip d − DRISE, RMSE(x) | clip d − DRISE, RMSE(d) "
+        "| clip d − DRE, RMSE(x) |"
+    )
     out.append("|---|---|---|---|---|---|---|")
     for k, (_, per) in clip.items():
-        out.append(f"| {k} | {_cell(per, 'DRISE')} | {_cell(per, 'DRE')} | {_cell(per, 'DRISE (clip d)')} | "
-                   f"{_paired(per, 'DRISE (clip d)', 'DRISE')} | {_paired(per, 'DRISE (clip d)', 'DRISE', 'rmse_d')} | "
-                   f"{_paired(per, 'DRISE (clip d)', 'DRE')} |")
+        out.append(
+            f"| {k} | {_cell(per, 'DRISE')} | {_cell(per, 'DRE')} | {_cell(per, 'DRISE (clip d)')} | "
+            f"{_paired(per, 'DRISE (clip d)', 'DRISE')} | {_paired(per, 'DRISE (clip d)', 'DRISE', 'rmse_d')} | "
+            f"{_paired(per, 'DRISE (clip d)', 'DRE')} |"
+        )
     out.append("\nPaired differences of RMSE(x), method minus DRISE, in these settings:\n")
     out.append("| method − DRISE | " + " | ".join(CLIP_SETTINGS) + " |")
     out.append("|---|" + "---|" * len(CLIP_SETTINGS))
     for m in MAIN_METHODS[1:] + ("DRISE (clip d)",):
         out.append(f"| {m} | " + " | ".join(_paired(per, m, "DRISE") for _, per in clip.values()) + " |")
-    out.append("\nPaired difference of RMSE(x), KF minus ISE: "
-               + ", ".join(f"{k}: {_paired(per, 'KF', 'ISE')}" for k, (_, per) in clip.items()) + "\n")
+    out.append(
+        "\nPaired difference of RMSE(x), KF minus ISE: "
+        + ", ".join(f"{k}: {_paired(per, 'KF', 'ISE')}" for k, (_, per) in clip.items())
+        + "\n"
+    )
     out.append("Per-component RMSE, mean over runs (p_x, p_y [m], psi [rad], v [m/s]):\n")
     out.append("| setting | method | p_x | p_y | psi | v |")
     out.append("|---|---|---|---|---|---|")
@@ -147,8 +164,9 @@ def main() -> None:
             f = d["failed"]
             steps = d["failed_step"][f]
             span = f"{int(steps.min())}-{int(steps.max())}" if f.any() else "-"
-            kinds = sorted({"spun out (yaw rate above 20 rad/s)" if "spun out" in r else r[:80]
-                            for r in d["reason"][f]})
+            kinds = sorted(
+                {"spun out (yaw rate above 20 rad/s)" if "spun out" in r else r[:80] for r in d["reason"][f]}
+            )
             out.append(f"| {m} | {int(f.sum())} of {runs} | {span} | {'; '.join(kinds) or '-'} |")
     print("\n".join(out))
 

@@ -34,13 +34,25 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 NEW = "PG-ISE"
 SCENARIOS = {
-    "linear": dict(config="map.toml", page="map.md", figure="map", what=(
-        "the linear demo (`drise_opt.experiments.linear`: constant-velocity target, all four states measured, "
-        "square-wave unknown acceleration `sign(sin(0.05 k)) (a_x, a_y)` [m/s²], {steps} steps of {dt:g} s)")),
-    "vehicle": dict(config="map_vehicle.toml", page="map_vehicle.md", figure="map_vehicle", what=(
-        "the paper's vehicle experiment (`drise_opt.experiments.vehicle`: each estimator drives its own closed "
-        "loop on the {plant} plant, {steps} steps of {dt:g} s, square-wave unknown input "
-        "(slip [rad], acceleration [m/s²]))")),
+    "linear": dict(
+        config="map.toml",
+        page="map.md",
+        figure="map",
+        what=(
+            "the linear demo (`drise_opt.experiments.linear`: constant-velocity target, all four states measured, "
+            "square-wave unknown acceleration `sign(sin(0.05 k)) (a_x, a_y)` [m/s²], {steps} steps of {dt:g} s)"
+        ),
+    ),
+    "vehicle": dict(
+        config="map_vehicle.toml",
+        page="map_vehicle.md",
+        figure="map_vehicle",
+        what=(
+            "the paper's vehicle experiment (`drise_opt.experiments.vehicle`: each estimator drives its own closed "
+            "loop on the {plant} plant, {steps} steps of {dt:g} s, square-wave unknown input "
+            "(slip [rad], acceleration [m/s²]))"
+        ),
+    ),
 }
 
 
@@ -74,8 +86,14 @@ def _ratio(r) -> str:
 def _bad(g) -> str:
     parts = []
     for _, r in g.iterrows():
-        s = "/".join(x for x in ((f"{int(r.runs_failed)} failed" if r.runs_failed else ""),
-                                 (f"{int(r.runs_exploded)} exploded" if r.runs_exploded else "")) if x)
+        s = "/".join(
+            x
+            for x in (
+                (f"{int(r.runs_failed)} failed" if r.runs_failed else ""),
+                (f"{int(r.runs_exploded)} exploded" if r.runs_exploded else ""),
+            )
+            if x
+        )
         if s:
             parts.append(f"{r.method} {s}")
     return ", ".join(parts) or "-"
@@ -89,24 +107,37 @@ def tables(cells, metric: str, methods: list[str]) -> list[str]:
 
     label = {"rmse_x": "RMSE(x)", "rmse_d": "RMSE(d)"}[metric]
     win = winners(cells).reset_index(drop=True)
-    L = [f"| amplitude | outliers | best {label} (mean ± 95 % CI) | runner-up: ratio to the best | "
-         f"{NEW}: ratio to the best | {NEW} within 5 % | failed / exploded runs |", "|---|---|---|---|---|---|---|"]
+    L = [
+        f"| amplitude | outliers | best {label} (mean ± 95 % CI) | runner-up: ratio to the best | "
+        f"{NEW}: ratio to the best | {NEW} within 5 % | failed / exploded runs |",
+        "|---|---|---|---|---|---|---|",
+    ]
     groups = list(cells.groupby(cell_labels(cells, CELL_KEYS), sort=False))
     for (_, g), (_, w) in zip(groups, win.iterrows(), strict=True):
         amp, prob, size = g.iloc[0][["d_amplitude", "outlier_prob", "outlier_size"]]
         mine = g[g.method == NEW]
         pg = (_ratio(mine.iloc[0]), "yes" if mine.iloc[0]["within5"] else "**no**") if len(mine) else ("-", "-")
-        ru = (f"{w.runner_up} {fmt_ci(w.runner_up_ratio, w.runner_up_ratio_ci95)}" if w.runner_up else "-")
-        L.append(f"| {amp[0]:g}, {amp[1]:g} | {_outliers(prob, size)} | {w.best} {fmt_ci(w.best_mean, w.best_ci95)} | "
-                 f"{ru} | {pg[0]} | {pg[1]} | {_bad(g)} |")
+        ru = f"{w.runner_up} {fmt_ci(w.runner_up_ratio, w.runner_up_ratio_ci95)}" if w.runner_up else "-"
+        L.append(
+            f"| {amp[0]:g}, {amp[1]:g} | {_outliers(prob, size)} | {w.best} {fmt_ci(w.best_mean, w.best_ci95)} | "
+            f"{ru} | {pg[0]} | {pg[1]} | {_bad(g)} |"
+        )
     shown = [m for m in methods if m in set(cells.method)]
-    L += ["", f"Every method's {label} over the cell's best (paired ratio ± 95 % CI; **best**: the best's mean):", "",
-          "| amplitude | outliers | " + " | ".join(shown) + " |", "|---|---|" + "---|" * len(shown)]
+    L += [
+        "",
+        f"Every method's {label} over the cell's best (paired ratio ± 95 % CI; **best**: the best's mean):",
+        "",
+        "| amplitude | outliers | " + " | ".join(shown) + " |",
+        "|---|---|" + "---|" * len(shown),
+    ]
     for _, g in groups:
         amp, prob, size = g.iloc[0][["d_amplitude", "outlier_prob", "outlier_size"]]
         by = g.set_index("method")
-        L.append(f"| {amp[0]:g}, {amp[1]:g} | {_outliers(prob, size)} | "
-                 + " | ".join(_ratio(by.loc[m]) if m in by.index else "-" for m in shown) + " |")
+        L.append(
+            f"| {amp[0]:g}, {amp[1]:g} | {_outliers(prob, size)} | "
+            + " | ".join(_ratio(by.loc[m]) if m in by.index else "-" for m in shown)
+            + " |"
+        )
     return L
 
 
@@ -151,33 +182,54 @@ def main(argv: list[str] | None = None) -> int:
     cx, cd = cells["rmse_x"], cells["rmse_d"]
     n_cells = len(set(cell_labels(cx, CELL_KEYS)))
     mine_x, mine_d = cx[cx.method == NEW], cd[cd.method == NEW]
-    timing_text = args.timing or timing.sentence(f"with {cfg.n_jobs if args.n_jobs is None else args.n_jobs} "
-                                                 f"worker process(es) across cells")
+    timing_text = args.timing or timing.sentence(
+        f"with {cfg.n_jobs if args.n_jobs is None else args.n_jobs} worker process(es) across cells"
+    )
     cfg_name = sc["config"]
-    L = [f"# Input change or outlier: the {args.scenario} regime map (generated)", "",
-         f"Regenerate: `OPENBLAS_NUM_THREADS=1 python papers/input_vs_outlier/make_map.py --scenario {args.scenario} "
-         f"--runs {n}` (config [`{cfg_name}`]({cfg_name}); `drise-opt sweep papers/input_vs_outlier/{cfg_name}` runs "
-         "the same sweep). Outputs: `map_out/" + args.scenario + "/` (`summary.csv`, `cells_x.csv`, `cells_d.csv`) "
-         f"and the figures below.", "",
-         f"The scenario is {sc['what'].format(steps=cfg.base.steps, dt=cfg.base.dt, plant=getattr(cfg.base, 'plant', ''))}. {n_cells} cells x {n} runs (seed {cfg.seed}; run r has the same noise and "
-         "input in every cell with the same outlier setting, and for every method of a cell). Outliers: with the given "
-         "probability per step and component, ±size measurement standard deviations. "
-         f"Estimators: {', '.join(methods)} (`drise_opt.experiments.estimators`; thetas, eps, radius and "
-         f"tolerance as in the config's base). {NEW} is main's: {pg_version()}.", "",
-         f"Computing run: {timing_text}", "",
-         "How to read the tables (`drise_opt.experiments.regime`): *best* is the method with the lowest mean among "
-         "those with no failed and no exploded run (never the measurement-only baseline); ratios are "
-         "mean(method) / mean(best) over the runs both completed, paired by run, with the delta method's 95 % "
-         f"half-width; *within 5 %* is the paired test `mean(a_r - 1.05 b_r) + half-width < 0`; a run *exploded* when it "
-         "did not fail but its RMSE exceeds 10 times the median of the cell's best method. Means are over the runs "
-         "that did not fail (exploded runs included).", "",
-         f"**{NEW}**: best RMSE(x) in {int(mine_x.is_best.sum())} of {n_cells} cells, within 5 % of the best in "
-         f"{int(mine_x.within5.sum())}; best RMSE(d) in {int(mine_d.is_best.sum())}, within 5 % in "
-         f"{int(mine_d.within5.sum())}; {int(mine_x.runs_failed.sum())} failed and {int(mine_x.runs_exploded.sum())} "
-         f"exploded runs over all cells.", "",
-         f"## RMSE(x)", "", f"![regime map, RMSE(x)]({sc['figure']}.png)", "", *tables(cx, "rmse_x", methods), "",
-         f"## RMSE(d)", "", f"![regime map, RMSE(d)]({sc['figure']}_d.png)", "", *tables(cd, "rmse_d", methods), "",
-         "(Outlier size has no effect without outliers: the one cell per amplitude stands for all three sizes.)", ""]
+    what = sc["what"].format(steps=cfg.base.steps, dt=cfg.base.dt, plant=getattr(cfg.base, "plant", ""))
+    L = [
+        f"# Input change or outlier: the {args.scenario} regime map (generated)",
+        "",
+        f"Regenerate: `OPENBLAS_NUM_THREADS=1 python papers/input_vs_outlier/make_map.py --scenario {args.scenario} "
+        f"--runs {n}` (config [`{cfg_name}`]({cfg_name}); `drise-opt sweep papers/input_vs_outlier/{cfg_name}` runs "
+        "the same sweep). Outputs: `map_out/" + args.scenario + "/` (`summary.csv`, `cells_x.csv`, `cells_d.csv`) "
+        "and the figures below.",
+        "",
+        f"The scenario is {what}. {n_cells} cells x {n} runs (seed {cfg.seed}; run r has the same noise and "
+        "input in every cell with the same outlier setting, and for every method of a cell). Outliers: with the given "
+        "probability per step and component, ±size measurement standard deviations. "
+        f"Estimators: {', '.join(methods)} (`drise_opt.experiments.estimators`; thetas, eps, radius and "
+        f"tolerance as in the config's base). {NEW} is main's: {pg_version()}.",
+        "",
+        f"Computing run: {timing_text}",
+        "",
+        "How to read the tables (`drise_opt.experiments.regime`): *best* is the method with the lowest mean among "
+        "those with no failed and no exploded run (never the measurement-only baseline); ratios are "
+        "mean(method) / mean(best) over the runs both completed, paired by run, with the delta method's 95 % "
+        "half-width; *within 5 %* is the paired test `mean(a_r - 1.05 b_r) + half-width < 0`; a run *exploded* when it "
+        "did not fail but its RMSE exceeds 10 times the median of the cell's best method. Means are over the runs "
+        "that did not fail (exploded runs included).",
+        "",
+        f"**{NEW}**: best RMSE(x) in {int(mine_x.is_best.sum())} of {n_cells} cells, within 5 % of the best in "
+        f"{int(mine_x.within5.sum())}; best RMSE(d) in {int(mine_d.is_best.sum())}, within 5 % in "
+        f"{int(mine_d.within5.sum())}; {int(mine_x.runs_failed.sum())} failed and {int(mine_x.runs_exploded.sum())} "
+        f"exploded runs over all cells.",
+        "",
+        "## RMSE(x)",
+        "",
+        f"![regime map, RMSE(x)]({sc['figure']}.png)",
+        "",
+        *tables(cx, "rmse_x", methods),
+        "",
+        "## RMSE(d)",
+        "",
+        f"![regime map, RMSE(d)]({sc['figure']}_d.png)",
+        "",
+        *tables(cd, "rmse_d", methods),
+        "",
+        "(Outlier size has no effect without outliers: the one cell per amplitude stands for all three sizes.)",
+        "",
+    ]
     write_page(HERE / sc["page"], L, placeholder="## Discussion\n\n(to be written)\n")
     print(f"wrote {HERE / sc['page']}: {timing.sentence()}", file=sys.stderr)
     return 0

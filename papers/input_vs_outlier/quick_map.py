@@ -54,22 +54,27 @@ def main(argv: list[str] | None = None) -> int:
     from drise_opt.experiments.protocol import mean_ci95
 
     amps = AMPS if args.amplitudes == "all" else AMPS[:1]
-    cells = [(a, 0.0, 10.0) for a in amps] + [(a, p, s) for a in amps for p in (0.01, 0.05, 0.1)
-                                               for s in (5.0, 10.0, 30.0)]
+    cells = [(a, 0.0, 10.0) for a in amps] + [
+        (a, p, s) for a in amps for p in (0.01, 0.05, 0.1) for s in (5.0, 10.0, 30.0)
+    ]
     variants = _variants()
     tally = {v: dict(x=0, d=0, failed=0, worst=0.0) for v in variants}
     for amp, prob, size in cells:
         sc = LinearScenario(d_amplitude=amp, outlier_prob=prob, outlier_size=size, methods=REFS)
         X, Y, D = LinearExperiment().simulate(sc, range(args.runs), 0)
         system = linear_target(sc)
-        ref = {m: _per_run(f(system, X0, P0).run(Y, keep=("x", "d"), on_failure="record"), X, D)
-               for m, f in linear_estimators(sc, REFS).items()}
+        ref = {
+            m: _per_run(f(system, X0, P0).run(Y, keep=("x", "d"), on_failure="record"), X, D)
+            for m, f in linear_estimators(sc, REFS).items()
+        }
         ok = {m: v for m, v in ref.items() if not v[2].any()}
         bx = min(ok, key=lambda m: float(np.mean(ok[m][0])))
         okd = {m: v for m, v in ok.items() if np.all(np.isfinite(v[1]))}
         bd = min(okd, key=lambda m: float(np.mean(okd[m][1])))
-        row = (f"{amp} {prob:.2f} x {size:.0f}: best x {bx} {np.mean(ok[bx][0]):.3f}, "
-               f"best d {bd} {np.mean(okd[bd][1]):.3f} |")
+        row = (
+            f"{amp} {prob:.2f} x {size:.0f}: best x {bx} {np.mean(ok[bx][0]):.3f}, "
+            f"best d {bd} {np.mean(okd[bd][1]):.3f} |"
+        )
         for name, make in variants.items():
             ex, ed, fail = _per_run(make(system).run(Y, keep=("x", "d"), on_failure="record"), X, D)
             m5, h5 = mean_ci95(ex - 1.05 * ok[bx][0])[:2]
@@ -80,12 +85,16 @@ def main(argv: list[str] | None = None) -> int:
             t["failed"] += int(fail.sum())
             rx = float(np.mean(ex) / np.mean(ok[bx][0]))
             t["worst"] = max(t["worst"], rx)
-            row += (f" {name}: {rx:.2f}{'' if m5 + h5 < 0 else '!'} "
-                    f"d {np.mean(ed) / np.mean(okd[bd][1]):.2f}{'' if d5 + hd5 < 0 else '!'}")
+            row += (
+                f" {name}: {rx:.2f}{'' if m5 + h5 < 0 else '!'} "
+                f"d {np.mean(ed) / np.mean(okd[bd][1]):.2f}{'' if d5 + hd5 < 0 else '!'}"
+            )
         print(row, flush=True)
     for name, t in tally.items():
-        print(f"{name}: RMSE(x) within 5 % in {t['x']}/{len(cells)} cells, RMSE(d) in {t['d']}/{len(cells)}, "
-              f"failed runs {t['failed']}, worst RMSE(x) ratio {t['worst']:.2f}")
+        print(
+            f"{name}: RMSE(x) within 5 % in {t['x']}/{len(cells)} cells, RMSE(d) in {t['d']}/{len(cells)}, "
+            f"failed runs {t['failed']}, worst RMSE(x) ratio {t['worst']:.2f}"
+        )
     return 0
 
 

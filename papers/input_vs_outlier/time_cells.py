@@ -52,20 +52,27 @@ def main(argv: list[str] | None = None) -> int:
 
     load0 = os.getloadavg()[0]
     for _ in range(args.reps):
-        loop = clock("simulate, run by run (before)",
-                     lambda: [np.stack(a) for a in zip(*[simulate_linear(sc, run_rng(0, r)) for r in ids], strict=True)])
+        loop = clock(
+            "simulate, run by run (before)",
+            lambda: [np.stack(a) for a in zip(*[simulate_linear(sc, run_rng(0, r)) for r in ids], strict=True)],
+        )
         X, Y, D = clock("simulate, batched (after)", lambda: simulate_linear_batch(sc, (run_rng(0, r) for r in ids)))
         assert all(np.array_equal(a, b) for a, b in zip(loop, (X, Y, D), strict=True))
         system = linear_target(sc)
         for name, make in estimators(sc).items():
-            clock(f"  {name}", lambda make=make: make(system, X0, P0).run(Y, keep=("x", "d"), on_failure="record"))
+            clock(
+                f"  {name}",
+                lambda make=make, system=system, Y=Y: make(system, X0, P0).run(Y, keep=("x", "d"), on_failure="record"),
+            )
         clock("whole cell, before", lambda: Before().run(sc, ids, 0))
         clock("whole cell, after (LinearExperiment.run)", lambda: LinearExperiment().run(sc, ids, 0))
     med = {k: float(np.median(v)) for k, v in times.items()}
     filters = sum(v for k, v in med.items() if k.startswith("  "))
     after, before = med["whole cell, after (LinearExperiment.run)"], med["whole cell, before"]
-    print(f"one cell, {args.runs} runs x {sc.steps} steps, medians of {args.reps} repetitions "
-          f"(load average {load0:.1f} before, {os.getloadavg()[0]:.1f} after):")
+    print(
+        f"one cell, {args.runs} runs x {sc.steps} steps, medians of {args.reps} repetitions "
+        f"(load average {load0:.1f} before, {os.getloadavg()[0]:.1f} after):"
+    )
     for k, v in med.items():
         print(f"  {k:<44} {v:8.2f} s")
     print(f"  {'estimators together':<44} {filters:8.2f} s")

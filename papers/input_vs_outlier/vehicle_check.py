@@ -32,10 +32,15 @@ def main(argv: list[str] | None = None) -> int:
             cfg = VehicleExperiment(methods=methods, d_amplitude=amp, outlier_prob=prob, outlier_size=args.size)
             out = run(cfg, runs=args.runs, seed=args.seed)
             pg = out.runs[out.runs.method == "PG-ISE"].rmse_x.to_numpy()
-            rows = ", ".join(f"{r.method} {r.rmse_x_mean:.3f}" + (f" ({r.runs_failed} failed)" if r.runs_failed else "")
-                             for r in out.summary())
-            print(f"d = {amp}, outliers {prob:g}: {rows}; PG-ISE worst run {pg.max():.2f} "
-                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+            rows = ", ".join(
+                f"{r.method} {r.rmse_x_mean:.3f}" + (f" ({r.runs_failed} failed)" if r.runs_failed else "")
+                for r in out.summary()
+            )
+            print(
+                f"d = {amp}, outliers {prob:g}: {rows}; PG-ISE worst run {pg.max():.2f} "
+                f"({time.perf_counter() - t0:.0f} s)",
+                flush=True,
+            )
     return 0
 
 

@@ -59,14 +59,28 @@ T, N_EM, EXPERIMENTS, SEED_BASE = 50, 10, 100, 2024
 
 #: (theta_w, theta_v) -> (mean, std) of the regret over their 100 experiments (their CSV, 4 digits).
 PUBLISHED = {
-    (0.01, 0.01): (0.5892, 0.5267), (0.02, 0.02): (0.4440, 0.4025), (0.05, 0.05): (0.2268, 0.2133),
-    (0.1, 0.1): (0.1104, 0.09319), (0.2, 0.2): (0.05767, 0.04535), (0.5, 0.5): (0.03178, 0.02427),
-    (1.0, 1.0): (0.02277, 0.01635), (2.0, 2.0): (0.01943, 0.01394), (5.0, 5.0): (0.01763, 0.01342),
-    (7.0, 7.0): (0.01764, 0.01277), (10.0, 10.0): (0.01927, 0.01429),
-    (0.1, 0.01): (0.1921, 0.1968), (0.1, 0.05): (0.1505, 0.1413), (0.1, 0.5): (0.04716, 0.03347),
-    (0.1, 1.0): (0.06143, 0.06009), (0.1, 5.0): (0.1616, 0.1643), (0.1, 10.0): (0.2055, 0.2002),
-    (0.01, 0.1): (0.2164, 0.1409), (0.5, 0.1): (0.04996, 0.03571), (1.0, 0.1): (0.03883, 0.02703),
-    (5.0, 0.1): (0.02986, 0.02261), (10.0, 0.1): (0.02892, 0.02225),
+    (0.01, 0.01): (0.5892, 0.5267),
+    (0.02, 0.02): (0.4440, 0.4025),
+    (0.05, 0.05): (0.2268, 0.2133),
+    (0.1, 0.1): (0.1104, 0.09319),
+    (0.2, 0.2): (0.05767, 0.04535),
+    (0.5, 0.5): (0.03178, 0.02427),
+    (1.0, 1.0): (0.02277, 0.01635),
+    (2.0, 2.0): (0.01943, 0.01394),
+    (5.0, 5.0): (0.01763, 0.01342),
+    (7.0, 7.0): (0.01764, 0.01277),
+    (10.0, 10.0): (0.01927, 0.01429),
+    (0.1, 0.01): (0.1921, 0.1968),
+    (0.1, 0.05): (0.1505, 0.1413),
+    (0.1, 0.5): (0.04716, 0.03347),
+    (0.1, 1.0): (0.06143, 0.06009),
+    (0.1, 5.0): (0.1616, 0.1643),
+    (0.1, 10.0): (0.2055, 0.2002),
+    (0.01, 0.1): (0.2164, 0.1409),
+    (0.5, 0.1): (0.04996, 0.03571),
+    (1.0, 0.1): (0.03883, 0.02703),
+    (5.0, 0.1): (0.02986, 0.02261),
+    (10.0, 0.1): (0.02892, 0.02225),
 }
 
 
@@ -119,16 +133,20 @@ def em_nominal(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         from pykalman import KalmanFilter as EMFilter
     except ModuleNotFoundError as exc:
         raise ModuleNotFoundError(
-            "jhy_regret.py needs pykalman (the authors' EM for the nominal covariances): "
-            'pip install -e ".[papers]"'
+            'jhy_regret.py needs pykalman (the authors\' EM for the nominal covariances): pip install -e ".[papers]"'
         ) from exc
 
-    kf = EMFilter(transition_matrices=A, observation_matrices=C, transition_covariance=np.eye(4),
-                  observation_covariance=np.eye(2), transition_offsets=np.zeros(4),
-                  observation_offsets=np.zeros(2), initial_state_mean=np.zeros(4),
-                  initial_state_covariance=P0,
-                  em_vars=["transition_covariance", "observation_covariance", "transition_offsets",
-                           "observation_offsets"])
+    kf = EMFilter(
+        transition_matrices=A,
+        observation_matrices=C,
+        transition_covariance=np.eye(4),
+        observation_covariance=np.eye(2),
+        transition_offsets=np.zeros(4),
+        observation_offsets=np.zeros(2),
+        initial_state_mean=np.zeros(4),
+        initial_state_covariance=P0,
+        em_vars=["transition_covariance", "observation_covariance", "transition_offsets", "observation_offsets"],
+    )
     last = -np.inf
     for _ in range(100):
         kf = kf.em(X=y, n_iter=1)
@@ -179,19 +197,26 @@ def regrets(points, seeds: str, experiments: int) -> dict:
                 print(f"{seeds} experiment {i} theta=({tw:g}, {tv:g}): {type(exc).__name__}: {exc}", file=sys.stderr)
         ok = r[np.isfinite(r)]
         out[(tw, tv)] = (float(ok.mean()), float(ok.std()), experiments - ok.size)
-        print(f"{seeds:11s} theta=({tw:g}, {tv:g}): {ok.mean():.5g} +- {ok.std():.3g}, {experiments - ok.size} failed "
-              f"({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
+        print(
+            f"{seeds:11s} theta=({tw:g}, {tv:g}): {ok.mean():.5g} +- {ok.std():.3g}, {experiments - ok.size} failed "
+            f"({time.perf_counter() - t0:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
     return out
 
 
 def table(results: dict, experiments: int) -> str:
-    lines = ["| theta_w | theta_v | published (mean, sd) | ours, their seeds | ours, independent seeds "
-             "| z (independent vs published) |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| theta_w | theta_v | published (mean, sd) | ours, their seeds | ours, independent seeds "
+        "| z (independent vs published) |",
+        "|---|---|---|---|---|---|",
+    ]
     for key, (pm, ps) in PUBLISHED.items():
         a = results.get("authors", {}).get(key)
         b = results.get("independent", {}).get(key)
         cell = lambda v: "" if v is None else f"{v[0]:.4g} ({v[1]:.3g})" + (f", {v[2]} failed" if v[2] else "")  # noqa: E731
-        z = "" if b is None else f"{(b[0] - pm) / math.sqrt((b[1] ** 2 + ps ** 2) / experiments):+.2f}"
+        z = "" if b is None else f"{(b[0] - pm) / math.sqrt((b[1] ** 2 + ps**2) / experiments):+.2f}"
         lines.append(f"| {key[0]:g} | {key[1]:g} | {pm:.4g} ({ps:.3g}) | {cell(a)} | {cell(b)} | {z} |")
     return "\n".join(lines)
 
@@ -206,8 +231,10 @@ def main(argv=None) -> str:
     t0 = time.perf_counter()
     results = {k: regrets(list(PUBLISHED), k, args.experiments) for k in kinds}
     text = table(results, args.experiments)
-    args.out.write_text(f"Generated by `python papers/steady_state/jhy_regret.py` ({args.experiments} experiments, "
-                        f"{time.perf_counter() - t0:.0f} s).\n\n" + text + "\n")
+    args.out.write_text(
+        f"Generated by `python papers/steady_state/jhy_regret.py` ({args.experiments} experiments, "
+        f"{time.perf_counter() - t0:.0f} s).\n\n" + text + "\n"
+    )
     print(text)
     return text
 

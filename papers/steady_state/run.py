@@ -43,8 +43,12 @@ def systems():
     return {
         "JHY convergence example": (np.array([[0.1, 1.0], [0.0, 1.2]]), np.array([[1.0, -1.0]]), np.eye(2), np.eye(1)),
         "JHY double integrator": (A4, C4, 0.01 * np.eye(4), 0.01 * np.eye(2)),
-        "DRISE reliability example": (np.array([[-0.9, -0.8], [0.0, -0.5]]), np.array([[-0.4, 0.5], [0.7, 0.7]]),
-                                      0.1 * np.eye(2), 0.1 * np.eye(2)),
+        "DRISE reliability example": (
+            np.array([[-0.9, -0.8], [0.0, -0.5]]),
+            np.array([[-0.4, 0.5], [0.7, 0.7]]),
+            0.1 * np.eye(2),
+            0.1 * np.eye(2),
+        ),
     }
 
 
@@ -59,13 +63,22 @@ def _prior_ball_sdp(A, C, Q, R, radius, P_prev=None):
     Xhat = (A @ X @ A.T if P_prev is None else A @ (P_prev / c) @ A.T) + Q / c
     L1 = cp.bmat([[Xp - X, Xp @ C.T], [C @ Xp, C @ Xp @ C.T + R / c]])
     L2 = cp.bmat([[Xhat, Y], [Y.T, Xp]])
-    cons = [0.5 * (L1 + L1.T) >> 0, 0.5 * (L2 + L2.T) >> 0,
-            cp.trace(Xhat + Xp - 2 * Y) <= radius ** 2 / c, X >> 0, Xp >> 0]
+    cons = [
+        0.5 * (L1 + L1.T) >> 0,
+        0.5 * (L2 + L2.T) >> 0,
+        cp.trace(Xhat + Xp - 2 * Y) <= radius**2 / c,
+        X >> 0,
+        Xp >> 0,
+    ]
     prob = cp.Problem(cp.Maximize(cp.trace(X)), cons)
     for tol in (1e-9, 1e-8, 1e-7):
         try:
-            run_problem(prob, what="prior-ball SDP", fallback=None if tol < 1e-7 else "SCS",
-                        problem_opts={"CLARABEL": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol}})
+            run_problem(
+                prob,
+                what="prior-ball SDP",
+                fallback=None if tol < 1e-7 else "SCS",
+                problem_opts={"CLARABEL": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol}},
+            )
             break
         except do.errors.SolverFailure:
             if tol == 1e-7:
@@ -93,8 +106,15 @@ def _noise_row(name, A, C, Q, R, rw, rv, label):
         Pl, Kl, it = _iterate(lambda P: (lambda s: (s.P, s.gain))(sdp.step(A @ P @ A.T)), st.P)
     except do.errors.SolverFailure:
         return (name, "noise-centric", label, np.nan, np.nan, 0, np.nan)  # reported as a failure
-    return (name, "noise-centric", label, float(np.trace(st.P)), float(np.trace(Pl)), it,
-            float(np.abs(Kl - st.gain).max() / np.abs(st.gain).max()))
+    return (
+        name,
+        "noise-centric",
+        label,
+        float(np.trace(st.P)),
+        float(np.trace(Pl)),
+        it,
+        float(np.abs(Kl - st.gain).max() / np.abs(st.gain).max()),
+    )
 
 
 def _prior_row(name, A, C, Q, R, r, label):
@@ -103,8 +123,15 @@ def _prior_row(name, A, C, Q, R, r, label):
         Pl, Kl, it = _iterate(lambda P: _prior_ball_sdp(A, C, Q, R, r, P), Ps)
     except do.errors.SolverFailure:
         return (name, "prior-centric", label, np.nan, np.nan, 0, np.nan)  # reported as a failure
-    return (name, "prior-centric", label, float(np.trace(Ps)), float(np.trace(Pl)), it,
-            float(np.abs(Kl - Ks).max() / np.abs(Ks).max()))
+    return (
+        name,
+        "prior-centric",
+        label,
+        float(np.trace(Ps)),
+        float(np.trace(Pl)),
+        it,
+        float(np.abs(Kl - Ks).max() / np.abs(Ks).max()),
+    )
 
 
 def gap_rows(radii=(0.01, 0.03, 0.1, 0.3)):
@@ -116,8 +143,9 @@ def gap_rows(radii=(0.01, 0.03, 0.1, 0.3)):
             rows.append(_noise_row(name, A, C, Q, R, r, r, f"{r:g}"))  # Gelbrich balls of radius r on Q and R
             rows.append(_prior_row(name, A, C, Q, R, r, f"{r:g}"))  # the steady-state paper, theta_v = 0
             print(rows[-2], rows[-1], file=sys.stderr)
-        rows.append(_noise_row(name, A, C, Q, R, b.theta_w, b.theta_v,
-                               f"their bound ({b.theta_w:.3g}, {b.theta_v:.3g})"))
+        rows.append(
+            _noise_row(name, A, C, Q, R, b.theta_w, b.theta_v, f"their bound ({b.theta_w:.3g}, {b.theta_v:.3g})")
+        )
         if b.theta_x is not None:
             rows.append(_prior_row(name, A, C, Q, R, b.theta_x, f"their bound {b.theta_x:.3g}"))
         print(rows[-2], rows[-1], file=sys.stderr)
@@ -126,12 +154,20 @@ def gap_rows(radii=(0.01, 0.03, 0.1, 0.3)):
 
 def main() -> str:
     rows, bounds = gap_rows()
-    lines = ["| system | phi_T | theta_w bound | theta_v bound | theta_x bound (prior-centric) |",
-             "|---|---|---|---|---|"]
-    lines += [f"| {name} | {b.phi:.4g} | {b.theta_w:.3g} | {b.theta_v:.3g} | "
-              f"{'none' if b.theta_x is None else f'{b.theta_x:.3g}'} |" for name, b in bounds]
-    lines += ["", "| system | ball | radius | tr P, stationary SDP | tr P, per-step limit | steps "
-              "| gain gap (rel, max entry) |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| system | phi_T | theta_w bound | theta_v bound | theta_x bound (prior-centric) |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {name} | {b.phi:.4g} | {b.theta_w:.3g} | {b.theta_v:.3g} | "
+        f"{'none' if b.theta_x is None else f'{b.theta_x:.3g}'} |"
+        for name, b in bounds
+    ]
+    lines += [
+        "",
+        "| system | ball | radius | tr P, stationary SDP | tr P, per-step limit | steps | gain gap (rel, max entry) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, kind, r, ts, tl, it, g in rows:
         if not it:
             lines.append(f"| {name} | {kind} | {r} | SDP not solved (Clarabel and SCS: optimal_inaccurate) | | | |")

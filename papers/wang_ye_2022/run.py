@@ -30,8 +30,10 @@ RATIOS = [("DRE", "KF"), ("Huber KF", "KF"), ("DRE", "Huber KF"), ("DRE", "TMKF"
 def table(results: dict[str, dict[str, np.ndarray]], episodes: int, seed: int, T: int) -> str:
     """Markdown tables of the Monte Carlo results beside Wang & Ye's numbers."""
     lines = [
-        (f"Episodes per case: {episodes} (seeds {seed}..{seed + episodes - 1}), T = {T}; "
-        "RMSE = sqrt(mean_k ||x_k - x_hat_k||^2) per episode."),
+        (
+            f"Episodes per case: {episodes} (seeds {seed}..{seed + episodes - 1}), T = {T}; "
+            "RMSE = sqrt(mean_k ||x_k - x_hat_k||^2) per episode."
+        ),
         "",
         "| case | method | median | IQR (25-75 %) | 5-95 % of episodes | Wang-Ye | its percentile here |",
         "|---|---|---|---|---|---|---|",
@@ -45,10 +47,16 @@ def table(results: dict[str, dict[str, np.ndarray]], episodes: int, seed: int, T
             lines.append(
                 f"| {case} | {m} | {q50:.2f} | {q25:.2f}-{q75:.2f} | {q5:.2f}-{q95:.2f} | {pub:.2f} | {pct:.0f} % |"
             )
-    lines += ["", ("Paired orderings (same episodes for every method): fraction of episodes with "
-              "RMSE(first) < RMSE(second), and Wang-Ye's single-episode order."), "",
-              "| case | " + " | ".join(f"{a} < {b}" for a, b in PAIRS) + " | median ordering here | Wang-Ye ordering |",
-              "|---|" + "---|" * (len(PAIRS) + 2)]
+    lines += [
+        "",
+        (
+            "Paired orderings (same episodes for every method): fraction of episodes with "
+            "RMSE(first) < RMSE(second), and Wang-Ye's single-episode order."
+        ),
+        "",
+        "| case | " + " | ".join(f"{a} < {b}" for a, b in PAIRS) + " | median ordering here | Wang-Ye ordering |",
+        "|---|" + "---|" * (len(PAIRS) + 2),
+    ]
     for case, res in results.items():
         frac = [f"{100.0 * np.mean(res[a] < res[b]):.0f} %" for a, b in PAIRS]
         med = {m: float(np.median(res[m])) for m in wy.METHODS}
@@ -56,17 +64,25 @@ def table(results: dict[str, dict[str, np.ndarray]], episodes: int, seed: int, T
         pub = wy.PUBLISHED[case]
         theirs = " < ".join(sorted(pub, key=pub.get))
         lines.append(f"| {case} | " + " | ".join(frac) + f" | {ours} | {theirs} |")
-    lines += ["", ("Paired RMSE ratios (per episode; the episode-to-episode variation common to all "
-              "methods cancels): median, IQR and 5-95 % range of ours, Wang-Ye's ratio and its percentile here."),
-              "", "| case | ratio | median | IQR | 5-95 % | Wang-Ye | its percentile here |",
-              "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        (
+            "Paired RMSE ratios (per episode; the episode-to-episode variation common to all "
+            "methods cancels): median, IQR and 5-95 % range of ours, Wang-Ye's ratio and its percentile here."
+        ),
+        "",
+        "| case | ratio | median | IQR | 5-95 % | Wang-Ye | its percentile here |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for case, res in results.items():
         for a, b in RATIOS:
             q = res[a] / res[b]
             q5, q25, q50, q75, q95 = np.percentile(q, [5, 25, 50, 75, 95])
             pub = wy.PUBLISHED[case][a] / wy.PUBLISHED[case][b]
-            lines.append(f"| {case} | {a} / {b} | {q50:.3f} | {q25:.3f}-{q75:.3f} | {q5:.3f}-{q95:.3f} | "
-                         f"{pub:.3f} | {100.0 * np.mean(q < pub):.0f} % |")
+            lines.append(
+                f"| {case} | {a} / {b} | {q50:.3f} | {q25:.3f}-{q75:.3f} | {q5:.3f}-{q95:.3f} | "
+                f"{pub:.3f} | {100.0 * np.mean(q < pub):.0f} % |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -81,22 +97,27 @@ def theta_sweep(episodes: int, seed: int, T: int) -> str:
     from drise_opt import DRE, Contamination, MomentSet
 
     lines = [
-        (f"DRE median RMSE over {episodes} episodes (seeds {seed}..{seed + episodes - 1}), T = {T}, "
-        "against theta2^x = theta2^v; 'eps = 0' is DRE without clipping (K = inf, i_min = 1)."),
+        (
+            f"DRE median RMSE over {episodes} episodes (seeds {seed}..{seed + episodes - 1}), T = {T}, "
+            "against theta2^x = theta2^v; 'eps = 0' is DRE without clipping (K = inf, i_min = 1)."
+        ),
         "",
         "| case | eps | " + " | ".join(f"theta2 = {t:g}" for t in SWEEP_THETAS) + " |",
         "|---|---|" + "---|" * len(SWEEP_THETAS),
     ]
     nominal = wy.nominal_system()
     for case in wy.CASES.values():
-        eps_list = [wy.simulate_episode(seed + i, alpha=case.alpha, outlier_prob=case.outlier_prob, T=T)
-                    for i in range(episodes)]
+        eps_list = [
+            wy.simulate_episode(seed + i, alpha=case.alpha, outlier_prob=case.outlier_prob, T=T)
+            for i in range(episodes)
+        ]
         for eps in (0.05, 0.0):
             c = Contamination(eps=eps)
             row = []
             for th in SWEEP_THETAS:
-                f = DRE(nominal, np.zeros(2), np.eye(2), MomentSet(theta2=th), MomentSet(theta2=th), c,
-                        whitening="cholesky")
+                f = DRE(
+                    nominal, np.zeros(2), np.eye(2), MomentSet(theta2=th), MomentSet(theta2=th), c, whitening="cholesky"
+                )
                 r = [float(rmse(ep.X - f.run(ep.Y).x)) for ep in eps_list]
                 row.append(f"{np.median(r):.2f}")
             lines.append(f"| {case.name} | {eps:g} | " + " | ".join(row) + " |")
@@ -110,8 +131,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--T", type=int, default=1000)
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("table.md"))
     ap.add_argument("--npz", type=Path, default=None, help="also save the per-episode RMSEs here")
-    ap.add_argument("--sweep", type=int, default=0, metavar="N",
-                    help="also tabulate DRE against theta2 (with and without clipping) over N episodes")
+    ap.add_argument(
+        "--sweep",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also tabulate DRE against theta2 (with and without clipping) over N episodes",
+    )
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()

@@ -41,21 +41,38 @@ def linear():
     return mats, model, system, Y, U
 
 
-@pytest.mark.parametrize("kind,make", [
-    ("WKF", lambda s, x0, P0: WassersteinKalmanFilter(s, x0, P0, radius=0.3)),
-    ("KLKF", lambda s, x0, P0: KLRobustKalmanFilter(s, x0, P0, tolerance=0.05)),
-    ("W-DRISE", lambda s, x0, P0: DRISE(s, x0, P0, state_set=WassersteinSet(0.3))),
-    ("KL-DRISE", lambda s, x0, P0: DRISE(s, x0, P0, state_set=KLSet(0.05))),
-    ("SDP", lambda s, x0, P0: SDPRobustFilter(s, x0, P0, state_set=MomentSet(theta2=1.2),
-                                              noise_set=MomentSet(theta2=1.1))),
-])
+@pytest.mark.parametrize(
+    "kind,make",
+    [
+        ("WKF", lambda s, x0, P0: WassersteinKalmanFilter(s, x0, P0, radius=0.3)),
+        ("KLKF", lambda s, x0, P0: KLRobustKalmanFilter(s, x0, P0, tolerance=0.05)),
+        ("W-DRISE", lambda s, x0, P0: DRISE(s, x0, P0, state_set=WassersteinSet(0.3))),
+        ("KL-DRISE", lambda s, x0, P0: DRISE(s, x0, P0, state_set=KLSet(0.05))),
+        (
+            "SDP",
+            lambda s, x0, P0: SDPRobustFilter(
+                s, x0, P0, state_set=MomentSet(theta2=1.2), noise_set=MomentSet(theta2=1.1)
+            ),
+        ),
+    ],
+)
 def test_extended_set_filter_equals_the_linear_filter_on_a_linear_model(linear, kind, make):
     mats, model, system, Y, U = linear
     x0, P0 = np.ones(4), np.eye(4)
     N = 8 if kind == "SDP" else len(Y)
     a = make(system, x0, P0).run(Y[:N], U[:N])
-    b = ExtendedSetFilter(model, mats["Q"], mats["R"], x0, P0, kind, radius=0.3, tolerance=0.05,
-                          state_set=MomentSet(theta2=1.2), noise_set=MomentSet(theta2=1.1)).run(Y[:N], U[:N])
+    b = ExtendedSetFilter(
+        model,
+        mats["Q"],
+        mats["R"],
+        x0,
+        P0,
+        kind,
+        radius=0.3,
+        tolerance=0.05,
+        state_set=MomentSet(theta2=1.2),
+        noise_set=MomentSet(theta2=1.1),
+    ).run(Y[:N], U[:N])
     # the SDP's solver accuracy and Frank-Wolfe's stopping tolerance (its iterates follow round-off)
     tol = 1e-6 if kind in ("SDP", "WKF", "W-DRISE") else 1e-9
     np.testing.assert_allclose(b.x, a.x, rtol=tol, atol=tol)
@@ -93,8 +110,13 @@ def _pairs(res, pairs, name="rmse_x", tol=1e-9):
 
 
 def test_linear_table_reductions_radius_and_tolerance_zero():
-    res = run(LinearScenario(steps=80, radius=0.0, tolerance=0.0,
-                             methods=("KF", "WKF", "KLKF", "ISE", "W-DRISE", "KL-DRISE")), runs=4, seed=2)
+    res = run(
+        LinearScenario(
+            steps=80, radius=0.0, tolerance=0.0, methods=("KF", "WKF", "KLKF", "ISE", "W-DRISE", "KL-DRISE")
+        ),
+        runs=4,
+        seed=2,
+    )
     _pairs(res, [("WKF", "KF"), ("KLKF", "KF"), ("W-DRISE", "ISE"), ("KL-DRISE", "ISE")])
     _pairs(res, [("W-DRISE", "ISE"), ("KL-DRISE", "ISE")], "rmse_d")
     # and a positive radius / tolerance changes them (the parameters reach the filters)
@@ -113,14 +135,24 @@ def test_vehicle_table_takes_every_estimator_with_its_reductions():
 
 
 def test_sweeps_take_the_set_filters_by_name():
-    lin = sweep(LinearExperiment(), {"radius": [0.0, 0.2], "tolerance": [0.0, 0.05]}, runs=3, seed=0,
-                base=LinearScenario(steps=40, methods=("KF", "W-DRISE", "KL-DRISE")))
+    lin = sweep(
+        LinearExperiment(),
+        {"radius": [0.0, 0.2], "tolerance": [0.0, 0.05]},
+        runs=3,
+        seed=0,
+        base=LinearScenario(steps=40, methods=("KF", "W-DRISE", "KL-DRISE")),
+    )
     s = lin.summary()
     assert set(s["method"]) == {"KF", "W-DRISE", "KL-DRISE"} and (s["runs_ok"] == 3).all()
     w = s[s.method == "W-DRISE"].set_index(["radius", "tolerance"])["rmse_x_mean"]
     assert w[(0.0, 0.0)] == w[(0.0, 0.05)] and w[(0.0, 0.0)] != w[(0.2, 0.0)]  # W-DRISE reads the radius only
-    veh = sweep(VehicleMonteCarlo(), {"radius": [0.0, 0.3]}, runs=2, seed=0,
-                base=VehicleExperiment(steps=30, methods=("ISE", "W-DRISE", "WKF")))
+    veh = sweep(
+        VehicleMonteCarlo(),
+        {"radius": [0.0, 0.3]},
+        runs=2,
+        seed=0,
+        base=VehicleExperiment(steps=30, methods=("ISE", "W-DRISE", "WKF")),
+    )
     t = veh.runs
     assert not t["failed"].any() and len(t) == 2 * 2 * 3
     a = t[(t.radius == 0.0) & (t.method == "W-DRISE")]["rmse_x"].to_numpy()

@@ -103,8 +103,16 @@ def _result(T=4):
     d_hat[0] = [3.0, 1.0]  # estimate of d_0, from the call at time 1 -> included
     d_hat[-1] = np.nan
     return ClosedLoopResult(
-        dt=0.1, x_plant=x, x=x, y=x, u=np.zeros((T, 2)), d=d, x_hat=x_hat, d_hat=d_hat,
-        p_trace=np.full(T + 1, np.nan), pd_trace=np.full(T, np.nan),
+        dt=0.1,
+        x_plant=x,
+        x=x,
+        y=x,
+        u=np.zeros((T, 2)),
+        d=d,
+        x_hat=x_hat,
+        d_hat=d_hat,
+        p_trace=np.full(T + 1, np.nan),
+        pd_trace=np.full(T, np.nan),
     )
 
 

@@ -48,11 +48,17 @@ def test_wang_ye_under_the_protocol_keeps_the_published_seeding():
 
 
 def test_summary_row_against_hand_computed_statistics():
-    t = pd.DataFrame(dict(run=[0, 1, 2, 3, 0, 1, 2, 3], method=["A"] * 4 + ["B"] * 4,
-                          rmse_x=[1.0, 2.0, 4.0, np.nan, 3.0, np.nan, np.nan, np.nan],
-                          rmse_d=[np.nan] * 4 + [0.5, np.nan, np.nan, np.nan],
-                          failed=[False, False, False, True, False, True, True, True], reason=[""] * 8,
-                          cross_track_rms=[0.1, 0.2, 0.3, np.nan, 1.0, np.nan, np.nan, np.nan]))
+    t = pd.DataFrame(
+        dict(
+            run=[0, 1, 2, 3, 0, 1, 2, 3],
+            method=["A"] * 4 + ["B"] * 4,
+            rmse_x=[1.0, 2.0, 4.0, np.nan, 3.0, np.nan, np.nan, np.nan],
+            rmse_d=[np.nan] * 4 + [0.5, np.nan, np.nan, np.nan],
+            failed=[False, False, False, True, False, True, True, True],
+            reason=[""] * 8,
+            cross_track_rms=[0.1, 0.2, 0.3, np.nan, 1.0, np.nan, np.nan, np.nan],
+        )
+    )
     a, b = summarize(t)
     assert isinstance(a, SummaryRow) and (a.method, a.runs_ok, a.runs_failed) == ("A", 3, 1)
     s = np.std([1.0, 2.0, 4.0], ddof=1)

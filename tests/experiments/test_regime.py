@@ -53,17 +53,31 @@ def test_ratio_ci95_is_the_delta_method_and_agrees_with_a_paired_bootstrap(true_
 
 def _cell_rows(amp, prob, size, values: dict[str, np.ndarray], failed: dict[str, set[int]] | None = None):
     failed = failed or {}
-    return [dict(d_amplitude=amp, outlier_prob=prob, outlier_size=size, run=r, method=m,
-                 rmse_x=np.nan if r in failed.get(m, ()) else float(v[r]), failed=r in failed.get(m, ()))
-            for m, v in values.items() for r in range(len(v))]
+    return [
+        dict(
+            d_amplitude=amp,
+            outlier_prob=prob,
+            outlier_size=size,
+            run=r,
+            method=m,
+            rmse_x=np.nan if r in failed.get(m, ()) else float(v[r]),
+            failed=r in failed.get(m, ()),
+        )
+        for m, v in values.items()
+        for r in range(len(v))
+    ]
 
 
 def _synthetic():
     rng = np.random.default_rng(1)
     base = rng.uniform(0.9, 1.1, 50)
-    one = {"good": base, "close": 1.02 * base + rng.normal(0, 1e-3, 50), "far": 2.0 * base,
-           "measurement only": 0.5 * base,  # excluded: never the best, never exploded
-           "boom": np.where(np.arange(50) == 7, 50.0, 0.8 * base)}  # best mean without its one exploded run
+    one = {
+        "good": base,
+        "close": 1.02 * base + rng.normal(0, 1e-3, 50),
+        "far": 2.0 * base,
+        "measurement only": 0.5 * base,  # excluded: never the best, never exploded
+        "boom": np.where(np.arange(50) == 7, 50.0, 0.8 * base),
+    }  # best mean without its one exploded run
     two = {"good": 1.5 * base, "close": base, "far": 3.0 * base, "measurement only": base, "boom": 4.0 * base}
     rows = _cell_rows((0.1, 2.0), 0.05, 10.0, one, failed={"far": {4, 9}})
     rows += _cell_rows((0.2, 4.0), 0.0, 10.0, two)
@@ -103,9 +117,26 @@ def test_regime_cells_refuses_bad_arguments():
         regime_cells(runs.drop(columns=["outlier_size"]))
 
 
-MAP = LinearScenario(steps=80, methods=("PG-ISE", "DRISE", "DRISE (cons.)", "ISE", "DRE", "KF", "DRISE (clip d)",
-                                        "WKF", "KLKF", "W-DRISE", "KL-DRISE", "measurement only"),
-                     d_amplitude=(0.2, 4.0), outlier_prob=0.1, outlier_size=30.0)
+MAP = LinearScenario(
+    steps=80,
+    methods=(
+        "PG-ISE",
+        "DRISE",
+        "DRISE (cons.)",
+        "ISE",
+        "DRE",
+        "KF",
+        "DRISE (clip d)",
+        "WKF",
+        "KLKF",
+        "W-DRISE",
+        "KL-DRISE",
+        "measurement only",
+    ),
+    d_amplitude=(0.2, 4.0),
+    outlier_prob=0.1,
+    outlier_size=30.0,
+)
 
 
 def test_batched_simulation_equals_runs_one_at_a_time_to_the_bit():
@@ -126,13 +157,16 @@ def test_a_batched_cell_equals_its_runs_one_at_a_time():
     alone = pd.concat([ex.run(MAP, [r], 2) for r in range(6)]).sort_values(["method", "run"], kind="stable")
     batch = batch.sort_values(["method", "run"], kind="stable")
     assert set(batch.method) == set(MAP.methods) and not batch.failed.any()
-    pd.testing.assert_frame_equal(batch.reset_index(drop=True), alone.reset_index(drop=True), check_exact=False,
-                                  rtol=1e-12, atol=0.0)
+    pd.testing.assert_frame_equal(
+        batch.reset_index(drop=True), alone.reset_index(drop=True), check_exact=False, rtol=1e-12, atol=0.0
+    )
 
 
 def test_cells_in_parallel_equal_the_serial_map():
-    grid = [{"d_amplitude": (0.05, 1.0), "outlier_prob": 0.0},
-            {"d_amplitude": (0.2, 4.0), "outlier_prob": 0.05, "outlier_size": 10.0}]
+    grid = [
+        {"d_amplitude": (0.05, 1.0), "outlier_prob": 0.0},
+        {"d_amplitude": (0.2, 4.0), "outlier_prob": 0.05, "outlier_size": 10.0},
+    ]
     base = LinearScenario(steps=60, methods=("PG-ISE", "DRISE (cons.)", "ISE", "measurement only"))
     serial = sweep(LinearExperiment(), grid, runs=8, seed=1, base=base, chunk_runs=8)
     par = sweep(LinearExperiment(), grid, runs=8, seed=1, base=base, chunk_runs=8, n_jobs=2)
@@ -168,8 +202,9 @@ def test_drise_in_both_forms_by_name():
     sc = LinearScenario(form="paper")
     est = linear_estimators(sc, ["DRISE (cons.)"])["DRISE (cons.)"](linear_target(sc), X0, P0)
     assert isinstance(est, DRISE) and est.form == "consistent"
-    ext = extended_estimators(sc, ["DRISE (cons.)"], kinematic_bicycle(dt=0.05), np.eye(4), np.eye(4), np.zeros(4),
-                              np.eye(4))["DRISE (cons.)"]()
+    ext = extended_estimators(
+        sc, ["DRISE (cons.)"], kinematic_bicycle(dt=0.05), np.eye(4), np.eye(4), np.zeros(4), np.eye(4)
+    )["DRISE (cons.)"]()
     assert isinstance(ext, ExtendedDRISE) and ext._params["form"] == "consistent"
 
 

@@ -36,8 +36,11 @@ def _table() -> pd.DataFrame:
     rng = np.random.default_rng(0)
     b = rng.uniform(1, 2, 30)
     a = b + 0.1 + rng.normal(0, 0.01, 30)
-    rows = [dict(run=r, method=m, amp=(0.1, 2.0), rmse_x=v[r], failed=False) for m, v in (("A", a), ("B", b))
-            for r in range(30)]
+    rows = [
+        dict(run=r, method=m, amp=(0.1, 2.0), rmse_x=v[r], failed=False)
+        for m, v in (("A", a), ("B", b))
+        for r in range(30)
+    ]
     rows[3]["failed"] = True  # run 3 of A failed: the pair is dropped
     return pd.DataFrame(rows)
 
@@ -61,8 +64,10 @@ def test_paired_difference_pairs_by_run_and_drops_failed_runs():
 
 def test_write_page_keeps_the_hand_written_part(tmp_path):
     page = tmp_path / "p.md"
-    assert write_page(page, ["# T", "", "new"], placeholder="## Discussion\n\n(todo)\n") == \
-        "# T\n\nnew\n## Discussion\n\n(todo)\n"
+    assert (
+        write_page(page, ["# T", "", "new"], placeholder="## Discussion\n\n(todo)\n")
+        == "# T\n\nnew\n## Discussion\n\n(todo)\n"
+    )
     page.write_text("# T\n\nold\n\n## Discussion\n\nmine\n\n\n")
     assert write_page(page, ["# T", "", "newer", ""]) == "# T\n\nnewer\n\n## Discussion\n\nmine\n"
     assert page.read_text().endswith("mine\n")
@@ -94,4 +99,7 @@ def test_make_sweep_writes_the_committed_sweep_md_again(tmp_path, monkeypatch, c
     capsys.readouterr()
     assert (tmp_path / "sweep.md").read_text() == committed
     assert {p.name for p in (tmp_path / "figures").iterdir()} == {
-        "sweep_amplitude.png", "sweep_theta_drise.png", "sweep_theta_dre.png"}
+        "sweep_amplitude.png",
+        "sweep_theta_drise.png",
+        "sweep_theta_dre.png",
+    }

@@ -19,8 +19,9 @@ RUNS = 20
 
 def _same(a: pd.DataFrame, b: pd.DataFrame) -> None:
     """Equal to 1e-12 (a batch of another size may round one last bit differently in BLAS)."""
-    pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True), check_exact=False,
-                                  rtol=1e-12, atol=0.0)
+    pd.testing.assert_frame_equal(
+        a.reset_index(drop=True), b.reset_index(drop=True), check_exact=False, rtol=1e-12, atol=0.0
+    )
 
 
 @pytest.fixture(scope="module")
@@ -96,8 +97,13 @@ def test_an_interrupted_sweep_resumes_from_its_store(serial, tmp_path):
 
 def test_a_failing_point_is_failed_rows_and_the_others_complete():
     """The paper form with theta2x < theta2v: DRISE's S_k is indefinite at that point."""
-    res = sweep(LinearExperiment(), [{"theta2x": 1.0, "theta2v": 1.2}, {"theta2x": 1.1, "theta2v": 1.0}],
-                runs=6, seed=0, base=BASE)
+    res = sweep(
+        LinearExperiment(),
+        [{"theta2x": 1.0, "theta2v": 1.2}, {"theta2x": 1.1, "theta2v": 1.0}],
+        runs=6,
+        seed=0,
+        base=BASE,
+    )
     t = res.runs
     bad = t[(t.point == 0) & (t.method == "DRISE")]
     assert bad["failed"].all() and bad["reason"].str.contains("IndefiniteInnovationError").all()
@@ -107,12 +113,15 @@ def test_a_failing_point_is_failed_rows_and_the_others_complete():
     assert int(s[(s.point == 0) & (s.method == "DRISE")]["runs_failed"].iloc[0]) == 6
 
 
-@pytest.mark.parametrize("grid,match", [
-    ({"theta9": [1.0]}, "grid field 'theta9' is not a setting of LinearScenario"),
-    ({"theta2x": []}, "grid field 'theta2x' needs a non-empty list"),
-    ({}, "grid must name at least one field"),
-    ({"outlier_prob": [2.0]}, "not a valid LinearScenario"),
-])
+@pytest.mark.parametrize(
+    "grid,match",
+    [
+        ({"theta9": [1.0]}, "grid field 'theta9' is not a setting of LinearScenario"),
+        ({"theta2x": []}, "grid field 'theta2x' needs a non-empty list"),
+        ({}, "grid must name at least one field"),
+        ({"outlier_prob": [2.0]}, "not a valid LinearScenario"),
+    ],
+)
 def test_bad_grids_are_refused_before_running(grid, match):
     with pytest.raises(ParameterRangeError, match=match):
         sweep(LinearExperiment(), grid, runs=2, base=BASE)
@@ -151,5 +160,11 @@ def test_a_vehicle_sweep_stores_and_resumes(tmp_path):
     again = sweep(_Refuses(), {"outlier_prob": [0.0, 0.05]}, runs=2, seed=1, base=base, store=str(tmp_path))
     _same(again.runs, first.runs)
     with pytest.raises(StoreMismatchError):
-        sweep(VehicleMonteCarlo(), {"outlier_prob": [0.0, 0.05]}, runs=2, seed=1,
-              base=dataclasses.replace(base, R=2 * base.R), store=str(tmp_path))
+        sweep(
+            VehicleMonteCarlo(),
+            {"outlier_prob": [0.0, 0.05]},
+            runs=2,
+            seed=1,
+            base=dataclasses.replace(base, R=2 * base.R),
+            store=str(tmp_path),
+        )

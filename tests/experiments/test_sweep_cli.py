@@ -28,25 +28,29 @@ def test_sweep_command_writes_runs_and_summary(tmp_path, capsys):
     runs = pd.read_csv(tmp_path / "out" / "runs.csv")
     summary = pd.read_csv(tmp_path / "out" / "summary.csv")
     assert len(runs) == 4 * 5 * 4 and len(summary) == 4 * 5
-    ref = sweep(LinearExperiment(), {"theta2x": [1.0, 1.1], "eps": [0.0, 0.05]}, runs=4, seed=1,
-                base=LinearScenario(steps=40))
+    ref = sweep(
+        LinearExperiment(), {"theta2x": [1.0, 1.1], "eps": [0.0, 0.05]}, runs=4, seed=1, base=LinearScenario(steps=40)
+    )
     assert runs["rmse_x"].to_numpy() == pytest.approx(ref.runs["rmse_x"].to_numpy(), rel=1e-12)
     assert "wrote" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("text,match", [
-    ('runs = 2\n[grid]\ntheta9 = [1.0]\n', "grid.theta9 is not a setting of the linear experiment"),
-    ('runs = 2\n[grid]\ntheta2x = ["a"]\n', "grid.theta2x must be float"),
-    ('runs = 2\n[grid]\n', "grid is empty"),
-    ('runs = 2\n[grid]\ntheta2x = []\n', "grid.theta2x must be a non-empty list"),
-    ('runz = 2\n[grid]\ntheta2x = [1.0]\n', "unknown key 'runz'"),
-    ('runs = "2"\n[grid]\ntheta2x = [1.0]\n', "runs must be an integer"),
-    ('experiment = "car"\n[grid]\ntheta2x = [1.0]\n', "experiment must be one of"),
-    ('[base]\nsteps = 1.5\n[grid]\ntheta2x = [1.0]\n', "base.steps must be int"),
-    ('runs = [\n', "not valid TOML"),
-    ('[grid]\nmethods = [["KF", "UKF"]]\n', "grid.methods: unknown methods ['UKF']"),
-    ('[[grid]]\ntheta2x = [1.0]\n[[grid]]\nepz = [0.1]\n', "grid[1].epz is not a setting"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("runs = 2\n[grid]\ntheta9 = [1.0]\n", "grid.theta9 is not a setting of the linear experiment"),
+        ('runs = 2\n[grid]\ntheta2x = ["a"]\n', "grid.theta2x must be float"),
+        ("runs = 2\n[grid]\n", "grid is empty"),
+        ("runs = 2\n[grid]\ntheta2x = []\n", "grid.theta2x must be a non-empty list"),
+        ("runz = 2\n[grid]\ntheta2x = [1.0]\n", "unknown key 'runz'"),
+        ('runs = "2"\n[grid]\ntheta2x = [1.0]\n', "runs must be an integer"),
+        ('experiment = "car"\n[grid]\ntheta2x = [1.0]\n', "experiment must be one of"),
+        ("[base]\nsteps = 1.5\n[grid]\ntheta2x = [1.0]\n", "base.steps must be int"),
+        ("runs = [\n", "not valid TOML"),
+        ('[grid]\nmethods = [["KF", "UKF"]]\n', "grid.methods: unknown methods ['UKF']"),
+        ("[[grid]]\ntheta2x = [1.0]\n[[grid]]\nepz = [0.1]\n", "grid[1].epz is not a setting"),
+    ],
+)
 def test_bad_configs_exit_2_with_one_line_naming_the_field(tmp_path, capsys, text, match):
     cfg = tmp_path / "bad.toml"
     cfg.write_text(text)

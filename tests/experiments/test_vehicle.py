@@ -56,8 +56,21 @@ def test_all_estimators_see_the_same_noise(short):
 
 def test_reproduce_command_writes_table_and_figures(tmp_path, capsys):
     out = tmp_path / "rep"
-    code = main(["reproduce", "--out", str(out), "--runs", "1", "--steps", "80", "--no-progress", "--outliers", "0.05",
-                 "--with-clipped-input"])
+    code = main(
+        [
+            "reproduce",
+            "--out",
+            str(out),
+            "--runs",
+            "1",
+            "--steps",
+            "80",
+            "--no-progress",
+            "--outliers",
+            "0.05",
+            "--with-clipped-input",
+        ]
+    )
     assert code == 0
     printed = capsys.readouterr().out
     assert "RMSE(x)" in printed
@@ -117,8 +130,29 @@ def test_a_vehicle_sweep_reports_the_indefinite_paper_form():
 
 def test_reproduce_takes_estimators_by_name(tmp_path, capsys):
     out = tmp_path / "rep"
-    assert main(["reproduce", "--out", str(out), "--runs", "1", "--steps", "30", "--no-progress",
-                 "--methods", "KF", "WKF", "KL-DRISE", "--radius", "0.2", "--tolerance", "0.05"]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--out",
+                str(out),
+                "--runs",
+                "1",
+                "--steps",
+                "30",
+                "--no-progress",
+                "--methods",
+                "KF",
+                "WKF",
+                "KL-DRISE",
+                "--radius",
+                "0.2",
+                "--tolerance",
+                "0.05",
+            ]
+        )
+        == 0
+    )
     with open(out / "table.csv") as fh:
         assert [r["method"] for r in csv.DictReader(fh)] == ["KF", "WKF", "KL-DRISE"]
     import json

@@ -40,12 +40,22 @@ def test_batched_loop_reproduces_scalar_loop_with_the_same_plant(batch12):
     x0 = ref.initial_state()
     facs = CFG.estimator_factories(x0)
     for m in CFG.methods:
-        res = simulate(scalar_plant(CFG), PurePursuitPI(dt=CFG.dt), facs[m](), reference=ref, x0=x0,
-                       steps=CFG.steps, dt=CFG.dt, noise=draw_run_noise(CFG, 3, 5), x_hat0=x0)
+        res = simulate(
+            scalar_plant(CFG),
+            PurePursuitPI(dt=CFG.dt),
+            facs[m](),
+            reference=ref,
+            x0=x0,
+            steps=CFG.steps,
+            dt=CFG.dt,
+            noise=draw_run_noise(CFG, 3, 5),
+            x_hat0=x0,
+        )
         s = loop_rmse(res)
         assert abs(s.state - per(batch12, "rmse_x")[m][5]) < 1e-9
-        np.testing.assert_allclose(s.state_components, [per(batch12, f"rmse_{c}")[m][5] for c in COMPS], rtol=0,
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            s.state_components, [per(batch12, f"rmse_{c}")[m][5] for c in COMPS], rtol=0, atol=1e-9
+        )
         if np.isfinite(s.input):
             assert abs(s.input - per(batch12, "rmse_d")[m][5]) < 1e-9
         else:
@@ -100,8 +110,9 @@ def test_failure_of_one_loop_is_recorded_and_does_not_touch_the_others():
         if inject:
             ests["KF"] = _FailsTrial(ests["KF"], 1, 30)
         ests["measurement only"] = BatchMeasurementOnly(2)
-        return simulate_batch(BatchPlant(jit=False), PurePursuitPI(dt=CFG.dt), ests, reference=ref, x0=x0,
-                              noises=noises, dt=CFG.dt)
+        return simulate_batch(
+            BatchPlant(jit=False), PurePursuitPI(dt=CFG.dt), ests, reference=ref, x0=x0, noises=noises, dt=CFG.dt
+        )
 
     a, b = run(False), run(True)
     assert b.failed_step.tolist() == [[-1, -1], [-1, 30], [-1, -1]]
@@ -143,8 +154,29 @@ def test_mean_ci95_against_the_t_quantile():
 def test_cli_reproduce_new_options(tmp_path):
     from drise_opt.cli import main
 
-    assert main(["reproduce", "--runs", "2", "--steps", "30", "--theta2x", "1.1", "--theta2v", "1.05",
-                 "--eps", "0.1", "--first-run", "3", "--no-progress", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--runs",
+                "2",
+                "--steps",
+                "30",
+                "--theta2x",
+                "1.1",
+                "--theta2v",
+                "1.05",
+                "--eps",
+                "0.1",
+                "--first-run",
+                "3",
+                "--no-progress",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     conf = json.loads((tmp_path / "config.json").read_text())
     assert conf["runs"] == [3, 4]
     assert (conf["experiment"]["theta2x"], conf["experiment"]["theta2v"], conf["experiment"]["eps"]) == (1.1, 1.05, 0.1)
@@ -155,11 +187,29 @@ def test_cli_reproduce_new_options(tmp_path):
 def test_cli_reproduce_d_amplitude(tmp_path, capsys):
     from drise_opt.cli import main
 
-    assert main(["reproduce", "--runs", "1", "--steps", "30", "--d-amplitude", "0.1", "2", "--no-progress",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--runs",
+                "1",
+                "--steps",
+                "30",
+                "--d-amplitude",
+                "0.1",
+                "2",
+                "--no-progress",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     assert json.loads((tmp_path / "config.json").read_text())["experiment"]["d_amplitude"] == [0.1, 2.0]
-    for argv, needle in ((["--d-amplitude", "0.1", "2", "--paper-input"], "not both"),
-                         (["--d-amplitude", "-0.1", "2"], "non-negative")):
+    for argv, needle in (
+        (["--d-amplitude", "0.1", "2", "--paper-input"], "not both"),
+        (["--d-amplitude", "-0.1", "2"], "non-negative"),
+    ):
         with pytest.raises(SystemExit) as ei:
             main(["reproduce", "--runs", "1", "--steps", "30", "--out", str(tmp_path)] + argv)
         assert ei.value.code == 2 and needle in capsys.readouterr().err

@@ -92,22 +92,37 @@ def test_drise_batched_equals_looped(setup, opts):
         tx, tv = THETA_X, THETA_V
     res = _drise(system, x0, P0, tx, tv, EPS, **opts).run(Y, U)
     assert res.batch_size == B and res.x.shape == (B, N, 4) and res.d.shape == (B, N, 2)
-    refs = [_drise(system, x0[b], P0[b], float(tx[b]), float(tv[b]), float(EPS[b]), **opts).run(Y[b], U[b])
-            for b in range(B)]
+    refs = [
+        _drise(system, x0[b], P0[b], float(tx[b]), float(tv[b]), float(EPS[b]), **opts).run(Y[b], U[b])
+        for b in range(B)
+    ]
     _equal_results(res, refs, 1e-12)
 
 
-@pytest.mark.parametrize("make", [
-    lambda s, x0, P0, b: KalmanFilter(s, x0, P0),
-    lambda s, x0, P0, b: ISE(s, x0, P0),
-    lambda s, x0, P0, b: DRE(s, x0, P0, MomentSet(theta2=THETA_X if b is None else THETA_X[b]),
-                             contamination=Contamination(eps=EPS if b is None else EPS[b])),
-    lambda s, x0, P0, b: DRE(s, x0, P0, MomentSet(theta2=1.1), contamination=Contamination(0.05), whitening="range"),
-    lambda s, x0, P0, b: WassersteinKalmanFilter(s, x0, P0, radius=np.array([0.0, 0.1, 0.2, 0.05, 0.3])
-                                                 if b is None else [0.0, 0.1, 0.2, 0.05, 0.3][b]),
-    lambda s, x0, P0, b: KLRobustKalmanFilter(s, x0, P0, tolerance=np.array([0.0, 0.01, 0.1, 0.05, 0.2])
-                                              if b is None else [0.0, 0.01, 0.1, 0.05, 0.2][b]),
-], ids=["KF", "ISE", "DRE-per-trial", "DRE-range", "Wasserstein", "KL"])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda s, x0, P0, b: KalmanFilter(s, x0, P0),
+        lambda s, x0, P0, b: ISE(s, x0, P0),
+        lambda s, x0, P0, b: DRE(
+            s,
+            x0,
+            P0,
+            MomentSet(theta2=THETA_X if b is None else THETA_X[b]),
+            contamination=Contamination(eps=EPS if b is None else EPS[b]),
+        ),
+        lambda s, x0, P0, b: DRE(
+            s, x0, P0, MomentSet(theta2=1.1), contamination=Contamination(0.05), whitening="range"
+        ),
+        lambda s, x0, P0, b: WassersteinKalmanFilter(
+            s, x0, P0, radius=np.array([0.0, 0.1, 0.2, 0.05, 0.3]) if b is None else [0.0, 0.1, 0.2, 0.05, 0.3][b]
+        ),
+        lambda s, x0, P0, b: KLRobustKalmanFilter(
+            s, x0, P0, tolerance=np.array([0.0, 0.01, 0.1, 0.05, 0.2]) if b is None else [0.0, 0.01, 0.1, 0.05, 0.2][b]
+        ),
+    ],
+    ids=["KF", "ISE", "DRE-per-trial", "DRE-range", "Wasserstein", "KL"],
+)
 def test_every_filter_batched_equals_looped(setup, make):
     system, Y, U, x0, P0 = setup
     res = make(system, x0, P0, None).run(Y, U)
@@ -217,10 +232,14 @@ COMPILED = [
     ("ISE", lambda s, x0, P0: ISE(s, x0, P0)),
     ("DRE", lambda s, x0, P0: DRE(s, x0, P0, MomentSet(theta2=THETA_X), contamination=Contamination(eps=EPS))),
     ("DRISE", lambda s, x0, P0: _drise(s, x0, P0, THETA_X, THETA_V, EPS)),
-    ("DRISE-range-consistent", lambda s, x0, P0: _drise(s, x0, P0, THETA_X, THETA_V, EPS, whitening="range",
-                                                        form="consistent")),
-    ("DRISE-cholesky-clip", lambda s, x0, P0: _drise(s, x0, P0, THETA_X + 0.05, THETA_V, EPS, whitening="cholesky",
-                                                     clip_input=True)),
+    (
+        "DRISE-range-consistent",
+        lambda s, x0, P0: _drise(s, x0, P0, THETA_X, THETA_V, EPS, whitening="range", form="consistent"),
+    ),
+    (
+        "DRISE-cholesky-clip",
+        lambda s, x0, P0: _drise(s, x0, P0, THETA_X + 0.05, THETA_V, EPS, whitening="cholesky", clip_input=True),
+    ),
 ]
 
 
@@ -274,8 +293,17 @@ def test_casadi_evaluation_equals_numpy_without_a_compiler(setup):
     est = _drise(system, x0[:2], P0[:2], THETA_X[:2], THETA_V[:2], EPS[:2], whitening="range")
     ref = est.run(Yc, U[:2, :20], backend="numpy")
     spec = est.compiled_spec()
-    out = run_compiled(spec, system.horizon(0, 20), x0[:2], P0[:2], Yc, U[:2, :20], est._theta(2), native=False,
-                       keep=("x", "P", "normalized_innovation"))
+    out = run_compiled(
+        spec,
+        system.horizon(0, 20),
+        x0[:2],
+        P0[:2],
+        Yc,
+        U[:2, :20],
+        est._theta(2),
+        native=False,
+        keep=("x", "P", "normalized_innovation"),
+    )
     for f in ("x", "P", "normalized_innovation"):
         _close(out[f], getattr(ref, f), 1e-10, f)
     assert isinstance(spec, CompiledSpec) and not out["bad"].any()
@@ -299,8 +327,13 @@ from tests.helpers import systems  # noqa: E402
 
 
 @settings(max_examples=15)
-@given(systems(), st.integers(2, 4), st.sampled_from(["symmetric", "range"]), st.sampled_from(["paper", "consistent"]),
-       st.booleans())
+@given(
+    systems(),
+    st.integers(2, 4),
+    st.sampled_from(["symmetric", "range"]),
+    st.sampled_from(["paper", "consistent"]),
+    st.booleans(),
+)
 def test_property_batched_equals_looped_on_random_systems(sys_seed, Bn, whitening, form, clip):
     """Random dimensions, per-trial thetas/eps, per-trial missing rows; paper-form trials with
     theta2x < theta2v fail alone (recorded), the others equal their own loop."""
@@ -318,7 +351,8 @@ def test_property_batched_equals_looped_on_random_systems(sys_seed, Bn, whitenin
     res = _drise(system, np.zeros(n), np.eye(n), tx, tv, eps, **opts).run(Y, U)
     for b in range(Bn):
         ref = _drise(system, np.zeros(n), np.eye(n), float(tx[b]), float(tv[b]), float(eps[b]), **opts).run(
-            Y[b], None if U is None else U[b], on_failure="record")
+            Y[b], None if U is None else U[b], on_failure="record"
+        )
         assert int(res.failed_step[b]) == int(ref.failed_step)
         for f in ("x", "P", "d"):
             _close(getattr(res, f)[b], getattr(ref, f), 1e-12, f)

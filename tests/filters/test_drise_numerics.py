@@ -28,10 +28,7 @@ def test_step3_compact_form_equals_algorithm_line10(setup):
     ie = input_estimate(x_pred, P_pred, Y[0], C, R, G)
     M, Pd = ie.M, ie.Pd
     Pxd = -P @ A.T @ C.T @ M.T  # line 8
-    line10 = (
-        A @ P @ A.T + Q + G @ Pd @ G.T + A @ Pxd @ G.T + G @ Pxd.T @ A.T
-        - G @ M @ C @ Q - Q @ C.T @ M.T @ G.T
-    )
+    line10 = A @ P @ A.T + Q + G @ Pd @ G.T + A @ Pxd @ G.T + G @ Pxd.T @ A.T - G @ M @ C @ Q - Q @ C.T @ M.T @ G.T
     np.testing.assert_allclose(ie.P_star, line10, rtol=1e-10, atol=1e-12)
     # lines 4-7 literally
     Rt = np.linalg.inv(C @ P_pred @ C.T + R)
@@ -82,9 +79,9 @@ def test_paper_form_raises_for_theta2x_below_theta2v(setup):
 
 def test_consistent_form_runs_for_any_theta(setup):
     system, mats, Y, U, rng = setup
-    res = DRISE(
-        system, np.zeros(4), np.eye(4), MomentSet(theta2=1.0), MomentSet(theta2=1.5), form="consistent"
-    ).run(Y, U)
+    res = DRISE(system, np.zeros(4), np.eye(4), MomentSet(theta2=1.0), MomentSet(theta2=1.5), form="consistent").run(
+        Y, U
+    )
     assert np.all(np.isfinite(res.x))
     assert np.all(res.S_min_eig > -1e-8 * np.abs(res.S_min_eig).max() - 1e-12)
 

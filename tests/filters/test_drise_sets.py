@@ -60,9 +60,12 @@ def _reference_step(x_pred, P_pred, y, C, R, G, rho):
     S = cp.Variable((d, d), symmetric=True)
     W = cp.Variable((n, n), symmetric=True)
     Vv = cp.Variable((d, d))
-    cons = [S >> 0, cp.bmat([[W, S[:n, n:]], [S[n:, :n], S[n:, n:]]]) >> 0,
-            cp.bmat([[root @ S @ root, Vv], [Vv.T, np.eye(d)]]) >> 0,
-            cp.trace(S + Snc - 2 * Vv) <= rho**2 / c]
+    cons = [
+        S >> 0,
+        cp.bmat([[W, S[:n, n:]], [S[n:, :n], S[n:, n:]]]) >> 0,
+        cp.bmat([[root @ S @ root, Vv], [Vv.T, np.eye(d)]]) >> 0,
+        cp.trace(S + Snc - 2 * Vv) <= rho**2 / c,
+    ]
     prob = cp.Problem(cp.Maximize(cp.trace(S[:n, :n]) - cp.trace(W)), cons)
     with warnings.catch_warnings():  # tolerances at the solver's floor: "optimal_inaccurate" is accepted
         warnings.simplefilter("ignore", UserWarning)

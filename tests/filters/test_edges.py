@@ -29,11 +29,14 @@ def test_masked_entries_and_none_are_missing_rows(kf):
     np.testing.assert_array_equal(est.run(obj).x, ref.x)
 
 
-@pytest.mark.parametrize("bad,match", [
-    (lambda Y: Y + 1j, "Y must be real, got complex"),
-    (lambda Y: Y.astype(str), "Y must contain real numbers"),
-    (lambda Y: [list(r) for r in Y[:-1]] + [[1.0]], "Y must be a rectangular array"),
-])
+@pytest.mark.parametrize(
+    "bad,match",
+    [
+        (lambda Y: Y + 1j, "Y must be real, got complex"),
+        (lambda Y: Y.astype(str), "Y must contain real numbers"),
+        (lambda Y: [list(r) for r in Y[:-1]] + [[1.0]], "Y must be a rectangular array"),
+    ],
+)
 def test_complex_string_and_ragged_measurements_are_refused(kf, bad, match):
     est, Y = kf
     with pytest.raises(DimensionError, match=match):

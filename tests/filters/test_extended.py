@@ -28,8 +28,11 @@ def linear():
         (ExtendedKalmanFilter, KalmanFilter, {}),
         (ExtendedISE, ISE, {}),
         (ExtendedDRE, DRE, dict(state_set=MomentSet(theta2=1.2), contamination=Contamination(0.1))),
-        (ExtendedDRISE, DRISE, dict(state_set=MomentSet(theta2=1.2), noise_set=MomentSet(theta2=1.1),
-                                    contamination=Contamination(0.1))),
+        (
+            ExtendedDRISE,
+            DRISE,
+            dict(state_set=MomentSet(theta2=1.2), noise_set=MomentSet(theta2=1.1), contamination=Contamination(0.1)),
+        ),
         (ExtendedDRISE, DRISE, dict(noise_set=MomentSet(theta2=1.3), form="consistent", whitening="range")),
     ],
 )
@@ -114,13 +117,23 @@ def test_extended_bad_input():
         ExtendedKalmanFilter(object(), np.eye(4), np.eye(4), np.zeros(4), np.eye(4))
 
 
-@pytest.mark.parametrize("ext,kw", [
-    (ExtendedKalmanFilter, {}),
-    (ExtendedISE, dict(input_linearization="previous")),
-    (ExtendedDRE, dict(state_set=MomentSet(theta2=np.array([1.0, 1.1, 1.3])), contamination=Contamination(0.1))),
-    (ExtendedDRISE, dict(state_set=MomentSet(theta2=np.array([1.05, 1.1, 1.3])), noise_set=MomentSet(theta2=1.05),
-                         contamination=Contamination(eps=np.array([0.0, 0.05, 0.1])), whitening="range")),
-])
+@pytest.mark.parametrize(
+    "ext,kw",
+    [
+        (ExtendedKalmanFilter, {}),
+        (ExtendedISE, dict(input_linearization="previous")),
+        (ExtendedDRE, dict(state_set=MomentSet(theta2=np.array([1.0, 1.1, 1.3])), contamination=Contamination(0.1))),
+        (
+            ExtendedDRISE,
+            dict(
+                state_set=MomentSet(theta2=np.array([1.05, 1.1, 1.3])),
+                noise_set=MomentSet(theta2=1.05),
+                contamination=Contamination(eps=np.array([0.0, 0.05, 0.1])),
+                whitening="range",
+            ),
+        ),
+    ],
+)
 def test_extended_batched_equals_looped_on_the_bicycle(ext, kw):
     """Three vehicles with their own data, x0 and (per-trial) parameters, one call (Function.map)."""
     model = kinematic_bicycle(dt=0.05)
@@ -135,8 +148,9 @@ def test_extended_batched_equals_looped_on_the_bicycle(ext, kw):
     res = ext(model, Q, R, x0, np.eye(4), **kw).run(Y, U)
     assert res.x.shape == (3, 40, 4) and not res.failed.any()
     for b in range(3):
-        kwb = {k: (v if not hasattr(v, "batch_size") or v.batch_size is None else _trial_set(v, b))
-               for k, v in kw.items()}
+        kwb = {
+            k: (v if not hasattr(v, "batch_size") or v.batch_size is None else _trial_set(v, b)) for k, v in kw.items()
+        }
         ref = ext(model, Q, R, x0[b], np.eye(4), **kwb).run(Y[b], U[b])
         for f in ("x", "P", "d", "innovation"):
             a, r = getattr(res, f)[b], getattr(ref, f)

@@ -25,8 +25,9 @@ def _rmse(est, Y, X, field="x"):
 
 
 def _drise(system, t2x, t2v=1.0, eps=0.05, **kw):
-    return DRISE(system, np.zeros(4), np.eye(4), MomentSet(theta2=t2x), MomentSet(theta2=t2v),
-                 Contamination(eps=eps), **kw)
+    return DRISE(
+        system, np.zeros(4), np.eye(4), MomentSet(theta2=t2x), MomentSet(theta2=t2v), Contamination(eps=eps), **kw
+    )
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(whitening="range", form="consistent")], ids=["paper", "consistent-range"])

@@ -26,8 +26,9 @@ def _fr(X: np.ndarray) -> list[list[Fraction]]:
 
 
 def _mul(A, B):
-    return [[sum((A[i][k] * B[k][j] for k in range(len(B))), Fraction(0)) for j in range(len(B[0]))]
-            for i in range(len(A))]
+    return [
+        [sum((A[i][k] * B[k][j] for k in range(len(B))), Fraction(0)) for j in range(len(B[0]))] for i in range(len(A))
+    ]
 
 
 def _T(A):
@@ -101,7 +102,7 @@ def test_the_rank_verdict_is_free_of_measurement_and_input_units():
         p = int(rng.integers(1, l + 1))
         C, G = rng.standard_normal((l, n)), rng.standard_normal((n, p))
         if trial % 3 == 0:  # push a column of G towards ker C, by a factor around the threshold
-            K = np.linalg.svd(C)[2][min(l, n):].T if n > l else np.zeros((n, 0))
+            K = np.linalg.svd(C)[2][min(l, n) :].T if n > l else np.zeros((n, 0))
             if K.shape[1]:
                 G[:, 0] = K[:, 0] + 10.0 ** rng.uniform(-12, -6) * G[:, 0]
         Ty = np.diag(10.0 ** rng.uniform(-8, 8, l))
@@ -192,8 +193,10 @@ def test_compiled_gain_agrees_with_numpy_at_cond_1e9():
     P, R = _case9()
     s = LTVSystem(A=0.9 * np.eye(3), C=C9, Q=0.1 * np.eye(3), R=R, G=G9)
     Y = np.random.default_rng(1).standard_normal((30, 3))
-    for est in (ISE(s, np.zeros(3), P),
-                DRISE(s, np.zeros(3), P, MomentSet(theta2=1.1), contamination=Contamination(0.05))):
+    for est in (
+        ISE(s, np.zeros(3), P),
+        DRISE(s, np.zeros(3), P, MomentSet(theta2=1.1), contamination=Contamination(0.05)),
+    ):
         a, b = est.run(Y, backend="numpy"), est.run(Y, backend="compiled")
         cond = np.linalg.cond(G9)
         assert _rel(b.d, a.d) < 100 * cond * np.finfo(float).eps
@@ -231,8 +234,11 @@ def test_extended_rank_error_names_the_step_the_trial_and_the_point():
     x0 = np.array([[0.0, 0.0, 0.3, 8.0], [0.0, 0.0, 0.3, 0.0]])
     est = ExtendedISE(model, 1e-3 * np.eye(4), np.eye(4), x0, np.eye(4))
     Y, U = np.zeros((2, 3, 4)), np.zeros((2, 3, 2))
-    with pytest.raises(RankConditionError, match=r"got rank 1 at time step k = 1 at the linearisation point "
-                                                 r"x = \[0. +0. +0.3 +0. *\].*\(trial 1\)$"):
+    with pytest.raises(
+        RankConditionError,
+        match=r"got rank 1 at time step k = 1 at the linearisation point "
+        r"x = \[0. +0. +0.3 +0. *\].*\(trial 1\)$",
+    ):
         est.run(Y, U, on_failure="raise")
     res = est.run(Y, U)
     assert list(res.failed_step) == [-1, 1] and res.failure[1].startswith("RankConditionError")

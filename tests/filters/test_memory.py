@@ -178,13 +178,21 @@ def test_one_outlier_on_the_reliability_example_does_not_diverge():
     Y = np.zeros((1000, 2))
     Y[20] = [30.0, -30.0]
     for w in (1, 2, 3, 5):
-        res = PersistenceISE(system, np.zeros(2), np.eye(2), Contamination(eps=0.05), window=w,
-                             state_set=MomentSet(theta2=1.1), noise_set=MomentSet(theta2=1.05)).run(Y)
+        res = PersistenceISE(
+            system,
+            np.zeros(2),
+            np.eye(2),
+            Contamination(eps=0.05),
+            window=w,
+            state_set=MomentSet(theta2=1.1),
+            noise_set=MomentSet(theta2=1.05),
+        ).run(Y)
         assert np.all(np.isfinite(res.x))
         assert np.linalg.norm(res.x[-1]) < 1e-6
         assert np.max(np.linalg.norm(res.x, axis=1)) < 100.0
-    drise = DRISE(system, np.zeros(2), np.eye(2), MomentSet(theta2=1.1), MomentSet(theta2=1.05),
-                  Contamination(eps=0.05)).run(Y)
+    drise = DRISE(
+        system, np.zeros(2), np.eye(2), MomentSet(theta2=1.1), MomentSet(theta2=1.05), Contamination(eps=0.05)
+    ).run(Y)
     assert np.linalg.norm(drise.x[-1]) > 1e20  # the reference does diverge on these data
 
 
@@ -204,8 +212,11 @@ def _rmse_table(R, seed, **kw):
     system, X, Y, D = _demo(R, seed, **kw)
     sets = (MomentSet(theta2=1.05), MomentSet(), Contamination(eps=0.05))
     out = {}
-    for name, est in (("ISE", ISE(system, X0, P0)), ("DRISE", DRISE(system, X0, P0, *sets)),
-                      ("PG-ISE", PersistenceISE(system, X0, P0))):
+    for name, est in (
+        ("ISE", ISE(system, X0, P0)),
+        ("DRISE", DRISE(system, X0, P0, *sets)),
+        ("PG-ISE", PersistenceISE(system, X0, P0)),
+    ):
         res = est.run(Y, keep=("x", "d"))
         out[name] = (rmse(res.x - X), rmse(res.d - D))
     return out
@@ -239,7 +250,7 @@ def _fading_input_data(seed: int, N: int = 300, fade: tuple[int, int] = (100, 20
     H = linear_target().horizon(0, 1)
     A, G0, Q, R = H.A[0], H.G[0], H.Q[0], H.R[0]
     s = np.ones(N + 1)
-    s[fade[0]:fade[1]] = s_low
+    s[fade[0] : fade[1]] = s_low
     Gs = np.stack([G0 * np.array([sk, 1.0]) for sk in s])
     system = LTVSystem(A=A, C=np.eye(4), Q=Q, R=R, G=Gs)
     rng = np.random.default_rng(seed)
@@ -294,8 +305,9 @@ def test_the_centre_is_a_discounted_weighted_least_squares_estimate():
     for t in range(steps):
         centre = centre_update(centre, p, TFs[t][None], C[:, t], lam, np.full(M, t == restart), np.ones(M, bool))
     d_c, V = centre_estimate(centre, p)
-    w = np.array([0.0 if t < restart else (1.0 if t == restart else lam) * (1 - lam) ** (steps - 1 - t)
-                  for t in range(steps)])
+    w = np.array(
+        [0.0 if t < restart else (1.0 if t == restart else lam) * (1 - lam) ** (steps - 1 - t) for t in range(steps)]
+    )
     rows = np.concatenate([np.sqrt(w[t]) * TFs[t] for t in range(steps)])
     for j in range(3):
         rhs = np.concatenate([np.sqrt(w[t]) * C[j, t] for t in range(steps)])

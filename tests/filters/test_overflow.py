@@ -34,7 +34,7 @@ def test_overflow_of_an_unobserved_unstable_mode_is_named(name):
     res = est.run(np.zeros((2, 2500, 1)))  # a batch records it per trial
     assert np.all(res.failed_step > 100) and all(f.startswith("NumericalError") for f in res.failure)
     k = res.failed_step[0]
-    assert np.all(np.isfinite(res.x[0, : k - 1])) and np.all(np.isnan(res.x[0, k - 1:]))
+    assert np.all(np.isfinite(res.x[0, : k - 1])) and np.all(np.isnan(res.x[0, k - 1 :]))
 
 
 @pytest.mark.parametrize("name", ["KF", "DRE", "DRISE"])
@@ -73,7 +73,8 @@ def test_clip_input_whitening_of_a_lost_covariance_is_a_named_numerical_error():
     from drise_opt.filters.common import StepMatrices
     from drise_opt.filters.drise import drise_update
 
-    m = StepMatrices(A=np.eye(2)[None], Q=np.eye(2)[None], C=np.eye(2)[None], R=np.eye(2)[None],
-                     G=np.array([[1.0], [0.0]])[None])
+    m = StepMatrices(
+        A=np.eye(2)[None], Q=np.eye(2)[None], C=np.eye(2)[None], R=np.eye(2)[None], G=np.array([[1.0], [0.0]])[None]
+    )
     with pytest.raises(NumericalError, match=r"C P\^- C\^T \+ R \(the whitening of clip_input=True\) is not positive"):
         drise_update(np.zeros((1, 2)), -5.0 * np.eye(2)[None], np.ones((1, 2)), m, K=1.0, clip_input=True)

@@ -109,9 +109,7 @@ def test_drise_approaches_ise_as_theta_to_one_and_K_to_infinity():
     ref = ISE(system, x0, P0).run(Y, U)
     gaps = []
     for t in [1e-1, 1e-2, 1e-3, 1e-4]:
-        est = DRISE(
-            system, x0, P0, MomentSet(theta2=1 + 2 * t), MomentSet(theta2=1 + t), Contamination(K=1.0 / t)
-        )
+        est = DRISE(system, x0, P0, MomentSet(theta2=1 + 2 * t), MomentSet(theta2=1 + t), Contamination(K=1.0 / t))
         gaps.append(np.abs(est.run(Y, U).x - ref.x).max())
     assert all(g2 < g1 for g1, g2 in pairwise(gaps)), gaps
     assert gaps[-1] < 1e-2 * gaps[0]

@@ -36,8 +36,10 @@ def _records(B: int | None = None) -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", ESTIMATORS)
-@pytest.mark.parametrize("keep,match", [("x", "keep must be a sequence of field names"),
-                                        (("x", "Q"), "keep must be a sequence of field names")])
+@pytest.mark.parametrize(
+    "keep,match",
+    [("x", "keep must be a sequence of field names"), (("x", "Q"), "keep must be a sequence of field names")],
+)
 def test_a_bad_keep_is_refused_alike(name, keep, match):
     with pytest.raises(ParameterRangeError, match=match):
         _estimators()[name].run(_records(), keep=keep)

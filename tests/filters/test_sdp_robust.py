@@ -81,8 +81,9 @@ def test_user_defined_set_reduces_to_the_moment_set():
     a = SDPRobustFilter(sys, np.zeros(3), np.eye(3), state_set=SpectralTrace(a=1.3, b=100.0)).run(Y)
     b = DRE(sys, np.zeros(3), np.eye(3), MomentSet(theta2=1.3)).run(Y)
     assert rel(a.x, b.x) < 1e-5 and rel(a.P, b.P) < 1e-5
-    tight = SDPRobustFilter(sys, np.zeros(3), np.eye(3), state_set=SpectralTrace(a=1.3, b=1.1),
-                            noise_set=KLSet(0.05)).run(Y)
+    tight = SDPRobustFilter(
+        sys, np.zeros(3), np.eye(3), state_set=SpectralTrace(a=1.3, b=1.1), noise_set=KLSet(0.05)
+    ).run(Y)
     assert np.all(np.isfinite(tight.x)) and np.all(np.linalg.eigvalsh(tight.P) > 0)
 
 
@@ -120,8 +121,13 @@ def test_refuses_what_it_cannot_describe():
 def _g_system(seed: int, n: int = 3, l: int = 3, p: int = 1, steps: int = 8):
     rng = np.random.default_rng(seed)
     A = 0.95 * np.linalg.qr(rng.standard_normal((n, n)))[0]
-    sys = LTVSystem(A=A, C=rng.standard_normal((l, n)), Q=0.1 * np.eye(n), R=np.diag(rng.uniform(0.2, 0.6, l)),
-                    G=rng.standard_normal((n, p)))
+    sys = LTVSystem(
+        A=A,
+        C=rng.standard_normal((l, n)),
+        Q=0.1 * np.eye(n),
+        R=np.diag(rng.uniform(0.2, 0.6, l)),
+        G=rng.standard_normal((n, p)),
+    )
     return sys, rng.standard_normal((steps, l))
 
 
@@ -173,7 +179,7 @@ def test_w_and_kl_drise_agree_with_the_sdp_filter_along_a_run(seed, kind, param)
     # the SDPs alone do not get there: the polished references are what is checked
     assert max(worst_K, worst_P) < (1e-6 if kind == "W" else 1e-8), (worst_K, worst_P)
     # and the structure matters: not the plain (state-only) filter on the same record
-    plain = (WassersteinKalmanFilter(sys, x0, P0, param) if kind == "W" else KLRobustKalmanFilter(sys, x0, P0, param))
+    plain = WassersteinKalmanFilter(sys, x0, P0, param) if kind == "W" else KLRobustKalmanFilter(sys, x0, P0, param)
     assert rel(plain.run(Y).x, a.x) > 1e-2
 
 

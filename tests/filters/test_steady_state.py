@@ -52,8 +52,13 @@ def _converged_P(est, steps: int = STEPS) -> np.ndarray:
 # ------------------------------------------------------------------------------------------------
 # 1. the DARE reductions
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 4), l=st.integers(1, 3),
-       tx=st.floats(1.0, 1.3), tv=st.floats(1.0, 1.3))
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n=st.integers(1, 4),
+    l=st.integers(1, 3),
+    tx=st.floats(1.0, 1.3),
+    tv=st.floats(1.0, 1.3),
+)
 def test_dre_with_i_min_one_is_the_dare_of_scaled_matrices(seed, n, l, tx, tv):
     mats = _system(seed, n, l, rho_max=0.85)  # |lambda| < 1/sqrt(1.3): every mode admissible
     system = do.LTVSystem(**mats)
@@ -106,15 +111,26 @@ def _estimators(mats, seed):
     tv = min(tv, tx)  # the paper form needs theta2^x >= theta2^v
     if "G" in mats:
         s = do.LTVSystem(**mats)
-        return [do.ISE(s, x0, P0),
-                do.DRISE(s, x0, P0, do.MomentSet(theta2=tx), do.MomentSet(theta2=tv), do.Contamination(eps=0.05)),
-                do.DRISE(s, x0, P0, do.MomentSet(theta2=tv), do.MomentSet(theta2=tx), do.Contamination(eps=0.05),
-                         form="consistent"),
-                do.DRISE(s, x0, P0, do.KLSet(0.02))]
+        return [
+            do.ISE(s, x0, P0),
+            do.DRISE(s, x0, P0, do.MomentSet(theta2=tx), do.MomentSet(theta2=tv), do.Contamination(eps=0.05)),
+            do.DRISE(
+                s,
+                x0,
+                P0,
+                do.MomentSet(theta2=tv),
+                do.MomentSet(theta2=tx),
+                do.Contamination(eps=0.05),
+                form="consistent",
+            ),
+            do.DRISE(s, x0, P0, do.KLSet(0.02)),
+        ]
     s = do.LTVSystem(**mats)
-    return [do.KalmanFilter(s, x0, P0),
-            do.DRE(s, x0, P0, do.MomentSet(theta2=tx), do.MomentSet(theta2=tv), do.Contamination(eps=0.05)),
-            do.KLRobustKalmanFilter(s, x0, P0, tolerance=0.02)]
+    return [
+        do.KalmanFilter(s, x0, P0),
+        do.DRE(s, x0, P0, do.MomentSet(theta2=tx), do.MomentSet(theta2=tv), do.Contamination(eps=0.05)),
+        do.KLRobustKalmanFilter(s, x0, P0, tolerance=0.02),
+    ]
 
 
 @settings(max_examples=25, deadline=None)
@@ -155,16 +171,18 @@ def test_the_observed_rate_of_the_riccati_recursions_is_the_squared_radius():
     mats = _system(11, 3, 2, rho_max=0.9)
     kf = do.KalmanFilter(do.LTVSystem(**mats), np.zeros(3), 10 * np.eye(3))
     ss = steady_state(kf, solver="fixed-point")
-    assert ss.rate == pytest.approx(ss.spectral_radius ** 2, rel=2e-2)
+    assert ss.rate == pytest.approx(ss.spectral_radius**2, rel=2e-2)
     ise = do.ISE(_reproducer(), np.zeros(2), np.eye(2))
     ss = steady_state(ise)
-    assert ss.rate == pytest.approx(ss.spectral_radius ** 2, rel=2e-2)
+    assert ss.rate == pytest.approx(ss.spectral_radius**2, rel=2e-2)
 
 
 def test_wasserstein_filters_have_steady_states():
     s0, s = _reproducer(G=False), _reproducer()
-    for est in (do.WassersteinKalmanFilter(s0, np.zeros(2), np.eye(2), radius=0.2),
-                do.DRISE(s, np.zeros(2), np.eye(2), do.WassersteinSet(0.1))):
+    for est in (
+        do.WassersteinKalmanFilter(s0, np.zeros(2), np.eye(2), radius=0.2),
+        do.DRISE(s, np.zeros(2), np.eye(2), do.WassersteinSet(0.1)),
+    ):
         ss = steady_state(est)
         P = est.run(np.zeros((80, 2)), keep=("P",)).P[-1]
         np.testing.assert_allclose(P, ss.P, rtol=1e-7, atol=1e-9)  # Frank-Wolfe accuracy
@@ -200,8 +218,14 @@ def test_steady_state_refuses_what_it_cannot_solve():
 # ------------------------------------------------------------------------------------------------
 # 3. the stationary error dynamics
 def test_stationary_error_dynamics_flag_the_reliability_example():
-    est = do.DRISE(_reproducer(), np.zeros(2), np.eye(2), do.MomentSet(theta2=1.1), do.MomentSet(theta2=1.05),
-                   do.Contamination(eps=0.05))
+    est = do.DRISE(
+        _reproducer(),
+        np.zeros(2),
+        np.eye(2),
+        do.MomentSet(theta2=1.1),
+        do.MomentSet(theta2=1.05),
+        do.Contamination(eps=0.05),
+    )
     ss = steady_state(est)
     assert ss.is_schur  # without clipping the stationary filter is stable ...
     assert ss.saturated_radius == pytest.approx(clipped_stability(est).spectral_radius, rel=1e-10)
@@ -219,8 +243,9 @@ def test_stationary_error_dynamics_flag_the_reliability_example():
 
 def test_gains_are_the_kalman_gain_and_the_unbiased_gain():
     mats = _system(5, 3, 3, p=1, rho_max=0.9)
-    ss = steady_state(do.KalmanFilter(do.LTVSystem(**{k: v for k, v in mats.items() if k != "G"}),
-                                      np.zeros(3), np.eye(3)))
+    ss = steady_state(
+        do.KalmanFilter(do.LTVSystem(**{k: v for k, v in mats.items() if k != "G"}), np.zeros(3), np.eye(3))
+    )
     C, R = mats["C"], mats["R"]
     Kk = ss.P_pred @ C.T @ np.linalg.inv(C @ ss.P_pred @ C.T + R)
     np.testing.assert_allclose(ss.gain, Kk, rtol=1e-10)
@@ -246,12 +271,18 @@ def _stable_examples():
     sx, sv, c = do.MomentSet(theta2=1.1), do.MomentSet(theta2=1.05), do.Contamination(eps=0.05)
     Y = rng.standard_normal((800, 3))
     Y[rng.random(800) < 0.05] += 20.0  # outliers: clipping happens
-    ests = [do.KalmanFilter(s0, x0, P0), do.ISE(s, x0, P0), do.DRE(s0, x0, P0, sx, sv, c),
-            do.DRE(s0, x0, P0, sx, sv, c, whitening="cholesky"),
-            do.DRISE(s, x0, P0, sx, sv, c), do.DRISE(s, x0, P0, sx, sv, c, whitening="range"),
-            do.DRISE(s, x0, P0, sv, sx, c, form="consistent"),
-            do.DRISE(s, x0, P0, sx, sv, c, clip_input=True),
-            do.KLRobustKalmanFilter(s0, x0, P0, tolerance=0.02), do.DRISE(s, x0, P0, do.KLSet(0.02))]
+    ests = [
+        do.KalmanFilter(s0, x0, P0),
+        do.ISE(s, x0, P0),
+        do.DRE(s0, x0, P0, sx, sv, c),
+        do.DRE(s0, x0, P0, sx, sv, c, whitening="cholesky"),
+        do.DRISE(s, x0, P0, sx, sv, c),
+        do.DRISE(s, x0, P0, sx, sv, c, whitening="range"),
+        do.DRISE(s, x0, P0, sv, sx, c, form="consistent"),
+        do.DRISE(s, x0, P0, sx, sv, c, clip_input=True),
+        do.KLRobustKalmanFilter(s0, x0, P0, tolerance=0.02),
+        do.DRISE(s, x0, P0, do.KLSet(0.02)),
+    ]
     return ests, Y
 
 
@@ -264,8 +295,9 @@ def test_constant_gain_run_equals_the_time_varying_run_once_converged():
             a, b = getattr(tv, f)[TRANSIENT:], getattr(cg, f)[TRANSIENT:]
             if a.size == 0:
                 continue
-            np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * max(1.0, np.nanmax(np.abs(a))),
-                                       err_msg=f"{est.method} {f}")
+            np.testing.assert_allclose(
+                b, a, rtol=0, atol=1e-9 * max(1.0, np.nanmax(np.abs(a))), err_msg=f"{est.method} {f}"
+            )
         np.testing.assert_array_equal(cg.n_clipped[TRANSIENT:], tv.n_clipped[TRANSIENT:])
         if est.method in ("DRE", "DRISE"):
             assert cg.n_clipped.sum() > 0  # the clipped path was exercised
@@ -305,14 +337,16 @@ def test_constant_gain_batches_like_every_estimator():
     mats = _system(7, 3, 3, p=1, rho_max=0.9)
     s = do.LTVSystem(**mats)
     thetas = np.array([1.0, 1.05, 1.2])
-    batched = SteadyState(do.DRISE(s, np.zeros(3), np.eye(3), do.MomentSet(theta2=thetas),
-                                   contamination=do.Contamination(eps=0.05)))
+    batched = SteadyState(
+        do.DRISE(s, np.zeros(3), np.eye(3), do.MomentSet(theta2=thetas), contamination=do.Contamination(eps=0.05))
+    )
     assert len(batched.solutions) == 3
     res = batched.run(Y)
     eng = batched.run(Y, backend="numpy")
     for b, t in enumerate(thetas):
-        one = SteadyState(do.DRISE(s, np.zeros(3), np.eye(3), do.MomentSet(theta2=float(t)),
-                                   contamination=do.Contamination(eps=0.05)))
+        one = SteadyState(
+            do.DRISE(s, np.zeros(3), np.eye(3), do.MomentSet(theta2=float(t)), contamination=do.Contamination(eps=0.05))
+        )
         np.testing.assert_allclose(res.x[b], one.run(Y).x, atol=1e-12)
         np.testing.assert_allclose(eng.x[b], one.run(Y).x, atol=1e-11)
 
@@ -349,8 +383,14 @@ def copy_with_state(est, x, P):
 def test_failures_are_recorded_per_trial_or_raised():
     # the reliability example diverges after one outlier; the constant-gain filter (built anyway)
     # overflows, which is a failure of that trial
-    est = do.DRISE(_reproducer(), np.zeros(2), np.eye(2), do.MomentSet(theta2=1.1), do.MomentSet(theta2=1.05),
-                   do.Contamination(eps=0.05))
+    est = do.DRISE(
+        _reproducer(),
+        np.zeros(2),
+        np.eye(2),
+        do.MomentSet(theta2=1.1),
+        do.MomentSet(theta2=1.05),
+        do.Contamination(eps=0.05),
+    )
     ss = SteadyState(est, stability="ignore")
     Y = np.zeros((2, 12_000, 2))
     Y[0, 20] = [30.0, -30.0]
@@ -359,14 +399,20 @@ def test_failures_are_recorded_per_trial_or_raised():
     assert res.failed_step[1] == -1 and res.failed_step[0] > 10_000
     # the same overflow, give or take the steps an intermediate product reaches inf earlier
     assert abs(int(res.failed_step[0]) - int(eng.failed_step[0])) <= 3 and "diverged" in res.failure[0]
-    assert np.all(np.isnan(res.x[0, res.failed_step[0] - 1:])) and np.all(np.isfinite(res.x[1]))
+    assert np.all(np.isnan(res.x[0, res.failed_step[0] - 1 :])) and np.all(np.isfinite(res.x[1]))
     with pytest.raises(NumericalError, match=r"time step k = \d+: the estimate diverged"):
         ss.run(Y[0])
 
 
 def test_the_stability_check_flags_the_reliability_example():
-    est = do.DRISE(_reproducer(), np.zeros(2), np.eye(2), do.MomentSet(theta2=1.1), do.MomentSet(theta2=1.05),
-                   do.Contamination(eps=0.05))
+    est = do.DRISE(
+        _reproducer(),
+        np.zeros(2),
+        np.eye(2),
+        do.MomentSet(theta2=1.1),
+        do.MomentSet(theta2=1.05),
+        do.Contamination(eps=0.05),
+    )
     with pytest.raises(UnstableSteadyStateError, match=r"spectral radius 1\.0689"):
         SteadyState(est)
     with pytest.warns(SteadyStateStabilityWarning, match="saturated"):
@@ -430,8 +476,9 @@ def test_the_per_step_sdp_filter_has_the_dre_steady_state():
     # the min-max SDP at every step (moment sets) is DRE with i_min = 1 (sdp_robust's docstring):
     # its fixed point, iterated through SDPs, is the DARE of the scaled matrices
     s = _reproducer(G=False)
-    sdp = do.SDPRobustFilter(s, np.zeros(2), np.eye(2), state_set=do.MomentSet(theta2=1.2),
-                             noise_set=do.MomentSet(theta2=1.1))
+    sdp = do.SDPRobustFilter(
+        s, np.zeros(2), np.eye(2), state_set=do.MomentSet(theta2=1.2), noise_set=do.MomentSet(theta2=1.1)
+    )
     ss = steady_state(sdp)
     ref = steady_state(do.DRE(s, np.zeros(2), np.eye(2), do.MomentSet(theta2=1.2), do.MomentSet(theta2=1.1)))
     np.testing.assert_allclose(ss.P, ref.P, rtol=1e-6)

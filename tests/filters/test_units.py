@@ -11,11 +11,25 @@ def _runs(whitening, T, cls=DRE, backend="numpy", **kw):
     rng = np.random.default_rng(4)
     mats = random_system(rng, 3, 3, 1 if cls is DRISE else 0)
     Y = 3.0 * rng.standard_normal((80, 3))  # large innovations: psi clips
-    a = cls(LTVSystem(**mats), np.zeros(3), np.eye(3), MomentSet(theta2=1.2), contamination=Contamination(0.1),
-            whitening=whitening, **kw).run(Y, backend=backend)
+    a = cls(
+        LTVSystem(**mats),
+        np.zeros(3),
+        np.eye(3),
+        MomentSet(theta2=1.2),
+        contamination=Contamination(0.1),
+        whitening=whitening,
+        **kw,
+    ).run(Y, backend=backend)
     scaled = dict(mats, C=T @ mats["C"], R=T @ mats["R"] @ T)
-    b = cls(LTVSystem(**scaled), np.zeros(3), np.eye(3), MomentSet(theta2=1.2), contamination=Contamination(0.1),
-            whitening=whitening, **kw).run(Y @ T.T, backend=backend)
+    b = cls(
+        LTVSystem(**scaled),
+        np.zeros(3),
+        np.eye(3),
+        MomentSet(theta2=1.2),
+        contamination=Contamination(0.1),
+        whitening=whitening,
+        **kw,
+    ).run(Y @ T.T, backend=backend)
     assert a.n_clipped.sum() > 10
     return np.abs(a.x - b.x).max() / np.abs(a.x).max()
 
@@ -41,8 +55,14 @@ def test_both_backends_decide_the_rank_alike_for_widely_spread_units(cls):
     mats = random_system(rng, 3, 3, 1 if cls is DRISE else 0)
     Y = 3.0 * rng.standard_normal((80, 3))
     scaled = dict(mats, C=T @ mats["C"], R=T @ mats["R"] @ T)
-    est = cls(LTVSystem(**scaled), np.zeros(3), np.eye(3), MomentSet(theta2=1.2), contamination=Contamination(0.1),
-              whitening="cholesky")
+    est = cls(
+        LTVSystem(**scaled),
+        np.zeros(3),
+        np.eye(3),
+        MomentSet(theta2=1.2),
+        contamination=Contamination(0.1),
+        whitening="cholesky",
+    )
     a, b = est.run(Y @ T.T, backend="numpy"), est.run(Y @ T.T, backend="compiled")
     assert np.abs(a.x - b.x).max() < 1e-10 * np.abs(a.x).max()
     np.testing.assert_array_equal(a.S_rank, b.S_rank)

@@ -55,8 +55,14 @@ def test_linearize_batch_equals_the_separate_calls(key: str, N: int, jit: bool) 
     for i in range(N):  # and the per-sample methods (separate CasADi functions)
         xn = model.discrete(X[i], U[i], D[i])
         j = model.jacobians(X[i], U[i], D[i])
-        for a, b in ((lin.x_next[i], xn), (lin.A[i], j.A), (lin.B[i], j.B), (lin.G[i], j.G),
-                     (lin.y[i], model.output(xn)), (lin.C[i], model.output_jacobian(xn))):
+        for a, b in (
+            (lin.x_next[i], xn),
+            (lin.A[i], j.A),
+            (lin.B[i], j.B),
+            (lin.G[i], j.G),
+            (lin.y[i], model.output(xn)),
+            (lin.C[i], model.output_jacobian(xn)),
+        ):
             np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-15)
 
 

@@ -104,8 +104,13 @@ def test_default_names_from_generic_symbols() -> None:
     assert model.output_names == ("y_0", "y_1")
     x = ca.SX.sym("x", 2)
     named = CasadiModel(
-        x, ca.SX.sym("u", 1), ca.SX.sym("d", 0), [x[1], -x[0]], dt=0.1,
-        state_names=["q", "qd"], control_names=["tau"],
+        x,
+        ca.SX.sym("u", 1),
+        ca.SX.sym("d", 0),
+        [x[1], -x[0]],
+        dt=0.1,
+        state_names=["q", "qd"],
+        control_names=["tau"],
     )
     assert named.state_names == ("q", "qd") and named.output_names == ("q", "qd")
     assert named.control_names == ("tau",) and named.input_names == ()

@@ -64,9 +64,7 @@ def pendulum_model(method: str) -> CasadiModel:
     w1, w2 = ca.SX.sym("w1"), ca.SX.sym("w2")
     f = [om + 0.1 * w2 * th, -9.81 * ca.sin(th) - 0.3 * om * ca.fabs(om) + tau * ca.cos(th) + w1]
     h = [ca.sin(th), th * om, ca.exp(0.1 * om)]
-    return CasadiModel(
-        ca.vertcat(th, om), ca.vertcat(tau), ca.vertcat(w1, w2), f, h=h, dt=0.05, method=method
-    )
+    return CasadiModel(ca.vertcat(th, om), ca.vertcat(tau), ca.vertcat(w1, w2), f, h=h, dt=0.05, method=method)
 
 
 PENDULUM = {m: pendulum_model(m) for m in ("rk4", "euler")}

@@ -122,33 +122,74 @@ def random_points(rng: np.random.Generator, p) -> tuple[np.ndarray, np.ndarray]:
         U.append(np.c_[rate, acc])
 
     n = 80  # normal driving
-    add(n, rng.uniform(1.0, 40.0, n), rng.uniform(-0.3, 0.3, n), rng.uniform(-1.0, 1.0, n),
-        rng.uniform(-0.1, 0.1, n), rng.uniform(-0.5, 0.5, n), rng.uniform(-13.0, 13.0, n))
+    add(
+        n,
+        rng.uniform(1.0, 40.0, n),
+        rng.uniform(-0.3, 0.3, n),
+        rng.uniform(-1.0, 1.0, n),
+        rng.uniform(-0.1, 0.1, n),
+        rng.uniform(-0.5, 0.5, n),
+        rng.uniform(-13.0, 13.0, n),
+    )
     n = 60  # high slip and yaw rate
-    add(n, rng.uniform(0.5, 50.0, n), rng.uniform(-0.8, 0.8, n), rng.uniform(-4.0, 4.0, n),
-        rng.uniform(-1.2, 1.2, n), rng.uniform(-1.0, 1.0, n), rng.uniform(-15.0, 15.0, n))
+    add(
+        n,
+        rng.uniform(0.5, 50.0, n),
+        rng.uniform(-0.8, 0.8, n),
+        rng.uniform(-4.0, 4.0, n),
+        rng.uniform(-1.2, 1.2, n),
+        rng.uniform(-1.0, 1.0, n),
+        rng.uniform(-15.0, 15.0, n),
+    )
     n = 60  # steering at and beyond its limits, rates of both signs and zero
     delta = rng.choice([st.min, st.max, st.min - 0.05, st.max + 0.05, st.min + 1e-9], n)
     rate = rng.choice([-1.0, -0.4, -0.1, 0.0, 0.1, 0.4, 1.0], n)
     v = np.r_[rng.uniform(0.0, 0.1, n // 2), rng.uniform(0.1, 20.0, n - n // 2)]
-    add(n, v, delta, rng.uniform(-1.0, 1.0, n), rng.uniform(-0.3, 0.3, n), rate,
-        rng.uniform(-12.0, 12.0, n))
+    add(n, v, delta, rng.uniform(-1.0, 1.0, n), rng.uniform(-0.3, 0.3, n), rate, rng.uniform(-12.0, 12.0, n))
     n = 80  # near and below the |v| < 0.1 switch, including the switch itself
-    v = np.r_[rng.uniform(-0.15, 0.15, n - 10),
-              [0.0, 0.1, -0.1, 0.09999999999, -0.09999999999, 0.10000000001, 1e-12, -1e-12, 0.05, 0.1]]
-    add(n, v, rng.uniform(-1.0, 1.0, n), rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n),
-        rng.uniform(-0.6, 0.6, n), rng.uniform(-12.0, 12.0, n))
+    v = np.r_[
+        rng.uniform(-0.15, 0.15, n - 10),
+        [0.0, 0.1, -0.1, 0.09999999999, -0.09999999999, 0.10000000001, 1e-12, -1e-12, 0.05, 0.1],
+    ]
+    add(
+        n,
+        v,
+        rng.uniform(-1.0, 1.0, n),
+        rng.uniform(-0.5, 0.5, n),
+        rng.uniform(-0.5, 0.5, n),
+        rng.uniform(-0.6, 0.6, n),
+        rng.uniform(-12.0, 12.0, n),
+    )
     n = 40  # negative speed (commonroad allows down to v_min = -13.9) and the speed limits
-    v = np.r_[rng.uniform(-14.5, -0.1, n - 8), [lon.v_min, lon.v_max, lon.v_min - 0.5, lon.v_max + 0.5,
-                                                lon.v_switch, lon.v_switch + 1e-9, -lon.v_switch, 55.0]]
-    add(n, v, rng.uniform(-0.5, 0.5, n), rng.uniform(-1.0, 1.0, n), rng.uniform(-0.5, 0.5, n),
-        rng.uniform(-0.6, 0.6, n), rng.choice([-12.0, -11.5, -1.0, 0.0, 1.0, 11.5, 12.0], n))
+    v = np.r_[
+        rng.uniform(-14.5, -0.1, n - 8),
+        [
+            lon.v_min,
+            lon.v_max,
+            lon.v_min - 0.5,
+            lon.v_max + 0.5,
+            lon.v_switch,
+            lon.v_switch + 1e-9,
+            -lon.v_switch,
+            55.0,
+        ],
+    ]
+    add(
+        n,
+        v,
+        rng.uniform(-0.5, 0.5, n),
+        rng.uniform(-1.0, 1.0, n),
+        rng.uniform(-0.5, 0.5, n),
+        rng.uniform(-0.6, 0.6, n),
+        rng.choice([-12.0, -11.5, -1.0, 0.0, 1.0, 11.5, 12.0], n),
+    )
     return np.vstack(X), np.vstack(U)
 
 
 def commonroad_rhs(X: np.ndarray, U: np.ndarray, p) -> np.ndarray:
-    return np.array([vehicle_dynamics_st([float(c) for c in x], [float(c) for c in u], p)
-                     for x, u in zip(X, U, strict=True)])
+    return np.array(
+        [vehicle_dynamics_st([float(c) for c in x], [float(c) for c in u], p) for x, u in zip(X, U, strict=True)]
+    )
 
 
 def assert_rhs_close(F_sx: np.ndarray, F_cr: np.ndarray) -> None:
@@ -231,8 +272,16 @@ def test_steering_constraints_equal_commonroad(params):
 def test_acceleration_constraints_equal_commonroad(params):
     lon = params.longitudinal
     _, accel = _constraint_functions(params)
-    speeds = np.r_[np.linspace(-16.0, 55.0, 72), lon.v_min, lon.v_max, lon.v_switch,
-                   np.nextafter(lon.v_switch, 100.0), 0.0, 0.1, -0.1]
+    speeds = np.r_[
+        np.linspace(-16.0, 55.0, 72),
+        lon.v_min,
+        lon.v_max,
+        lon.v_switch,
+        np.nextafter(lon.v_switch, 100.0),
+        0.0,
+        0.1,
+        -0.1,
+    ]
     accs = np.r_[np.linspace(-14.0, 14.0, 57), 0.0, -lon.a_max, lon.a_max, lon.a_max * lon.v_switch / 20.0]
     V, A = (g.ravel() for g in np.meshgrid(speeds, accs))
     ours = np.asarray(accel.map(V.size)(V[None, :], A[None, :])).ravel()
@@ -344,8 +393,14 @@ def test_steering_limit_is_passed_by_at_most_one_substep_of_rate(params):
 def test_batch_map_equals_one_by_one(model, params, parallelization, threads):
     rng = np.random.default_rng(3)
     B = 24
-    X = np.c_[rng.uniform(-50, 50, (B, 2)), rng.uniform(-0.3, 0.3, B), rng.uniform(2.0, 30.0, B),
-              rng.uniform(-3, 3, B), rng.uniform(-0.5, 0.5, B), rng.uniform(-0.1, 0.1, B)]
+    X = np.c_[
+        rng.uniform(-50, 50, (B, 2)),
+        rng.uniform(-0.3, 0.3, B),
+        rng.uniform(2.0, 30.0, B),
+        rng.uniform(-3, 3, B),
+        rng.uniform(-0.5, 0.5, B),
+        rng.uniform(-0.1, 0.1, B),
+    ]
     X[:3, 3] = [0.0, 0.05, -0.05]  # kinematic branch in the batch as well
     U = np.c_[rng.uniform(-0.5, 0.5, B), rng.uniform(-12, 12, B)]
     fun = model.step_batch(B, parallelization, threads)

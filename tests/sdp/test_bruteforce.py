@@ -37,8 +37,7 @@ def solved(request):
     rng = np.random.default_rng(1000 + request.param)
     P, C, R, G = random_data(rng, n, l, p)
     res = MinimaxProblem(n, l, p, sx, sv).solve(P, C, R, G)
-    return {"n": n, "l": l, "p": p, "sx": sx, "sv": sv, "P": P, "C": C, "R": R, "G": G,
-            "res": res, "rng": rng}
+    return {"n": n, "l": l, "p": p, "sx": sx, "sv": sv, "P": P, "C": C, "R": R, "G": G, "res": res, "rng": rng}
 
 
 def test_random_members_never_exceed_minimax_value(solved):
@@ -105,7 +104,7 @@ def test_local_optimiser_finds_the_same_minimum(solved):
     else:
         K0 = s["G"] @ np.linalg.pinv(F)
         U, _, _ = np.linalg.svd(F)
-        N = U[:, F.shape[1]:]
+        N = U[:, F.shape[1] :]
     q = N.shape[1]
 
     def fun(z):
@@ -114,10 +113,8 @@ def test_local_optimiser_finds_the_same_minimum(solved):
     best = np.inf
     for _ in range(2):  # J is non-smooth where the top singular value is multiple: restart
         start = (res.gain - K0) @ N + 0.3 * rng.standard_normal((n, q))
-        out = minimize(fun, start.ravel(), method="Powell",
-                       options={"xtol": 1e-10, "ftol": 1e-13, "maxfev": 20000})
-        out = minimize(fun, out.x, method="Nelder-Mead",
-                       options={"xatol": 1e-10, "fatol": 1e-13, "maxfev": 20000})
+        out = minimize(fun, start.ravel(), method="Powell", options={"xtol": 1e-10, "ftol": 1e-13, "maxfev": 20000})
+        out = minimize(fun, out.x, method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-13, "maxfev": 20000})
         best = min(best, out.fun)
         assert out.fun >= res.minimax_value * (1 - 1e-9)
     assert best <= res.minimax_value * (1 + 1e-3)

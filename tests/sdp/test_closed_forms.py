@@ -75,8 +75,9 @@ def test_worst_case_of_a_fixed_gain_is_attained_and_never_exceeded(sx, sv):
         K = rng.standard_normal((n, l))
         wc = worst_case(K, P, C, R, sx, sv)
         # the best response is a member of the sets and attains J(K)
-        Mx, Mv = wc.state_cov + np.outer(wc.state_shift, wc.state_shift), wc.noise_cov + np.outer(
-            wc.noise_shift, wc.noise_shift
+        Mx, Mv = (
+            wc.state_cov + np.outer(wc.state_shift, wc.state_shift),
+            wc.noise_cov + np.outer(wc.noise_shift, wc.noise_shift),
         )
         assert in_set(Mx, wc.state_shift, P, sx) and in_set(Mv, wc.noise_shift, R, sv)
         att = affine_mse(K, C, Mx, Mv, wc.state_shift, wc.noise_shift)

@@ -200,8 +200,12 @@ def _epigraph_best_J(P, C, R, G, sx, sv):
 @pytest.mark.parametrize("n,l,p", [(4, 4, 2), (3, 2, 0), (4, 3, 1)])
 @pytest.mark.parametrize(
     "sx,sv",
-    [(SX, SV), (MomentSet(0.2, 1.2, 5.0), MomentSet(0.9, 1.5, 4.0)),
-     (MomentSet(1.0, 1.0, 1.0), MomentSet(1.0, 1.0, 1.0)), (MomentSet(0.5, 1.3, 0.0), SV)],
+    [
+        (SX, SV),
+        (MomentSet(0.2, 1.2, 5.0), MomentSet(0.9, 1.5, 4.0)),
+        (MomentSet(1.0, 1.0, 1.0), MomentSet(1.0, 1.0, 1.0)),
+        (MomentSet(0.5, 1.3, 0.0), SV),
+    ],
     ids=["shifts", "theta3>theta2", "mean-only", "one-shift"],
 )
 def test_saddle_form_matches_the_epigraph_form(n, l, p, sx, sv):

@@ -89,8 +89,7 @@ def test_the_minimiser_is_a_saddle_point(seed, radius):
 
 
 @settings(max_examples=25, deadline=None, derandomize=True, database=None)
-@given(seed=st.integers(0, 2**31), n=st.integers(1, 4), l=st.integers(1, 4),
-       log_radius=st.floats(-2.5, 0.5))
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 4), l=st.integers(1, 4), log_radius=st.floats(-2.5, 0.5))
 def test_the_dual_and_frank_wolfe_meet_at_the_saddle(seed, n, l, log_radius):
     rng = np.random.default_rng(seed)
     P, R, C = random_spd(rng, n, 0.05, 3.0), random_spd(rng, l, 0.05, 3.0), rng.standard_normal((l, n))

@@ -110,8 +110,17 @@ def test_result_is_immutable_and_exports():
         res.gain[0, 0] = 1.0
     d = res.to_dict()
     assert set(d) >= {
-        "gain", "minimax_value", "maxmin_value", "gap", "worst_state_cov", "worst_noise_cov",
-        "worst_state_shift", "worst_noise_shift", "posterior_cov", "status", "solve_time",
+        "gain",
+        "minimax_value",
+        "maxmin_value",
+        "gap",
+        "worst_state_cov",
+        "worst_noise_cov",
+        "worst_state_shift",
+        "worst_noise_shift",
+        "posterior_cov",
+        "status",
+        "solve_time",
     }
     assert d["gain"].shape == (2, 2) and d["worst_noise_shift"].shape == (2,)
     assert res.solve_time > 0 and isinstance(res.status, str)

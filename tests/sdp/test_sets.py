@@ -187,5 +187,10 @@ def test_objects_outside_the_protocol_are_refused():
         pass
 
     assert check_set("state_set", Plain(theta2=1.1)) == Plain(theta2=1.1)
-    assert rel(solve_minimax(P, C, R, state_set=Plain(theta2=1.1)).minimax_value,
-               solve_minimax(P, C, R, state_set=MomentSet(theta2=1.1)).minimax_value) < 1e-12
+    assert (
+        rel(
+            solve_minimax(P, C, R, state_set=Plain(theta2=1.1)).minimax_value,
+            solve_minimax(P, C, R, state_set=MomentSet(theta2=1.1)).minimax_value,
+        )
+        < 1e-12
+    )

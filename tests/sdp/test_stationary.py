@@ -28,8 +28,13 @@ def _random(seed: int, n: int = 3, l: int = 3, p: int = 1):
     rng = np.random.default_rng(seed)
     A = rng.standard_normal((n, n))
     A *= 0.8 / max(abs(np.linalg.eigvals(A)))
-    return A, rng.standard_normal((l, n)), random_spd(rng, n, 0.05, 0.5), random_spd(rng, l, 0.05, 0.5), \
-        rng.standard_normal((n, p))
+    return (
+        A,
+        rng.standard_normal((l, n)),
+        random_spd(rng, n, 0.05, 0.5),
+        random_spd(rng, l, 0.05, 0.5),
+        rng.standard_normal((n, p)),
+    )
 
 
 def _rel(a, b):
@@ -257,8 +262,14 @@ def test_their_lower_spectral_bounds_on_the_noise_never_bind():
     c = sdp.scale
     import cvxpy as cp
 
-    extra = cp.Problem(prob.objective, prob.constraints + [
-        Sw >> float(np.linalg.eigvalsh(Q)[0]) / c * np.eye(2), Sv >> float(np.linalg.eigvalsh(R2)[0]) / c * np.eye(2)])
+    extra = cp.Problem(
+        prob.objective,
+        prob.constraints
+        + [
+            Sw >> float(np.linalg.eigvalsh(Q)[0]) / c * np.eye(2),
+            Sv >> float(np.linalg.eigvalsh(R2)[0]) / c * np.eye(2),
+        ],
+    )
     extra.solve(solver="CLARABEL")
     assert extra.value == pytest.approx(free, rel=1e-7)
 
@@ -372,10 +383,14 @@ def test_an_ill_conditioned_em_nominal_is_solved_and_checked():
     default), solves it, and the answer is checked against the SDP-free first-order fixed point."""
     A = np.array([[1.0, 0.2, 0.0, 0.0], [0.0, 0.2, 0.2, 0.0], [0.0, 0.0, 0.2, 0.2], [0.0, 0.0, 0.0, -1.0]])
     C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
-    Q = np.array([[0.0038573898440799077, -0.04167569495888383, 0.011437539654859786, -0.044641953264060785],
-                  [-0.04167569495888383, 0.5219574670278314, -0.14620512657570142, 0.5002009133053053],
-                  [0.011437539654859786, -0.14620512657570142, 0.04125223684903378, -0.1379304161081923],
-                  [-0.044641953264060785, 0.5002009133053053, -0.1379304161081923, 0.5336818032106884]])
+    Q = np.array(
+        [
+            [0.0038573898440799077, -0.04167569495888383, 0.011437539654859786, -0.044641953264060785],
+            [-0.04167569495888383, 0.5219574670278314, -0.14620512657570142, 0.5002009133053053],
+            [0.011437539654859786, -0.14620512657570142, 0.04125223684903378, -0.1379304161081923],
+            [-0.044641953264060785, 0.5002009133053053, -0.1379304161081923, 0.5336818032106884],
+        ]
+    )
     R = np.array([[0.00010357819442375738, 2.124050101436169e-05], [2.124050101436169e-05, 0.00022608562585242295]])
     sets = NoiseCentricSet(WassersteinSet(0.01), WassersteinSet(0.01))
     st = NoiseCentricSDP(A, C, Q, R, sets).stationary()

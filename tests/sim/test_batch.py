@@ -19,8 +19,14 @@ from drise_opt.sim.reference import default_reference, figure_eight
 # -- Estimator.step(on_failure="record") ---------------------------------------------------------
 def _drise_two_trials(theta2v):
     sys = LTVSystem(A=np.eye(2), C=np.eye(2), Q=0.1 * np.eye(2), R=np.eye(2), G=np.array([[1.0], [0.0]]))
-    return DRISE(sys, np.zeros((2, 2)), np.eye(2), MomentSet(theta2=np.array([1.02, 1.02])),
-                 MomentSet(theta2=np.asarray(theta2v)), form="paper")
+    return DRISE(
+        sys,
+        np.zeros((2, 2)),
+        np.eye(2),
+        MomentSet(theta2=np.array([1.02, 1.02])),
+        MomentSet(theta2=np.asarray(theta2v)),
+        form="paper",
+    )
 
 
 def test_step_record_isolates_and_skips_a_failed_trial():
@@ -81,14 +87,21 @@ def test_batched_controller_matches_scalar(ref):
     c = PurePursuitPI(dt=0.05)
     L = 200
     k = rng.integers(0, ref.n, L)
-    X = np.column_stack([ref.x[k] + rng.normal(0, 2, L), ref.y[k] + rng.normal(0, 2, L),
-                         ref.heading[k] + rng.normal(0, 0.3, L), rng.uniform(0, 15, L)])
+    X = np.column_stack(
+        [
+            ref.x[k] + rng.normal(0, 2, L),
+            ref.y[k] + rng.normal(0, 2, L),
+            ref.heading[k] + rng.normal(0, 0.3, L),
+            rng.uniform(0, 15, L),
+        ]
+    )
     hint = np.where(rng.random(L) < 0.3, -1, (k + rng.integers(-20, 20, L)) % ref.n)
     st = BatchControllerState(hint, rng.normal(0, 1, L), rng.normal(0, 3, L))
     U, new = pure_pursuit_pi_batch(X, ref, st, c)
     for j in range(L):
-        u, s1 = c(X[j], ref, ControllerState(None if hint[j] < 0 else int(hint[j]), st.integral[j],
-                                             st.lateral_integral[j]))
+        u, s1 = c(
+            X[j], ref, ControllerState(None if hint[j] < 0 else int(hint[j]), st.integral[j], st.lateral_integral[j])
+        )
         np.testing.assert_allclose(U[j], u, rtol=0, atol=1e-12)
         assert s1.index == new.index[j]
         assert abs(s1.integral - new.integral[j]) < 1e-12 and abs(s1.lateral_integral - new.lateral_integral[j]) < 1e-12

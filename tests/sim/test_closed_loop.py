@@ -36,8 +36,9 @@ def ref():
 
 def run(estimator, ref, plant=None, steps=200, **kw):
     plant = KinematicPlant() if plant is None else plant
-    return simulate(plant, PurePursuitPI(dt=DT), estimator, reference=ref, x0=ref.initial_state(),
-                    steps=steps, dt=DT, **kw)
+    return simulate(
+        plant, PurePursuitPI(dt=DT), estimator, reference=ref, x0=ref.initial_state(), steps=steps, dt=DT, **kw
+    )
 
 
 class Recorder:
@@ -92,8 +93,7 @@ def test_plant_sees_u_plus_d_and_process_noise(ref):
 
 
 def test_same_seed_gives_identical_arrays(ref):
-    kw = dict(plant=SingleTrackPlant(), steps=120, Qw=Q, Rv=R, rng=7,
-              outliers=Outliers(0.05, (5.0, 5.0, 0.5, 1.0)))
+    kw = dict(plant=SingleTrackPlant(), steps=120, Qw=Q, Rv=R, rng=7, outliers=Outliers(0.05, (5.0, 5.0, 0.5, 1.0)))
     a = run(MeasurementOnlyEstimator(), ref, **kw).to_dict()
     b = run(MeasurementOnlyEstimator(), ref, **kw).to_dict()
     for name in a:
@@ -166,8 +166,15 @@ def test_bad_options(ref):
     with pytest.raises(ParameterRangeError, match="steps must be an integer >= 1, got 0"):
         run(TruthEstimator(), ref, steps=0)
     with pytest.raises(ParameterRangeError, match=r"controller.dt = 0.1 differs from dt = 0.05"):
-        simulate(KinematicPlant(), PurePursuitPI(dt=0.1), TruthEstimator(), reference=ref,
-                 x0=ref.initial_state(), steps=5, dt=DT)
+        simulate(
+            KinematicPlant(),
+            PurePursuitPI(dt=0.1),
+            TruthEstimator(),
+            reference=ref,
+            x0=ref.initial_state(),
+            steps=5,
+            dt=DT,
+        )
     with pytest.raises(DimensionError, match=r"x_hat0 must have shape \(4,\), got \(2,\)"):
         run(TruthEstimator(), ref, steps=5, x_hat0=np.zeros(2))
     with pytest.raises(DimensionError, match=r"Rv must have shape \(4, 4\), got \(4,\)"):

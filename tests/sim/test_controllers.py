@@ -28,8 +28,9 @@ DT = 0.05
 def circle(R=30.0):
     length = 2.0 * math.pi * R
     n = round(length / 0.25)
-    return path_from_curvature(lambda s: np.full_like(s, 1.0 / R), length, ds=length / n, closed=True,
-                               start=(0.0, -R, 0.0), a_lat_max=100.0)
+    return path_from_curvature(
+        lambda s: np.full_like(s, 1.0 / R), length, ds=length / n, closed=True, start=(0.0, -R, 0.0), a_lat_max=100.0
+    )
 
 
 def test_on_a_straight_with_target_speed_the_command_is_zero():
@@ -95,8 +96,16 @@ def ref():
 
 
 def _run(plant, ref, d_fn, steps=1000):
-    return simulate(plant, PurePursuitPI(dt=DT), TruthEstimator(), reference=ref,
-                    x0=ref.initial_state(), steps=steps, dt=DT, d_fn=d_fn)
+    return simulate(
+        plant,
+        PurePursuitPI(dt=DT),
+        TruthEstimator(),
+        reference=ref,
+        x0=ref.initial_state(),
+        steps=steps,
+        dt=DT,
+        d_fn=d_fn,
+    )
 
 
 @pytest.mark.parametrize("plant", [KinematicPlant(), SingleTrackPlant()], ids=["kinematic", "single-track"])

@@ -13,7 +13,7 @@ def _brute(xp, yp, px, py, start, width):
     """First argmin of the full window and all offsets that tie with it (the full search's numbers)."""
     out, ties = [], []
     for j in range(px.size):
-        d2 = (xp[start[j]:start[j] + width] - px[j]) ** 2 + (yp[start[j]:start[j] + width] - py[j]) ** 2
+        d2 = (xp[start[j] : start[j] + width] - px[j]) ** 2 + (yp[start[j] : start[j] + width] - py[j]) ** 2
         out.append(int(np.argmin(d2)))
         t = np.flatnonzero(d2 == d2.min())
         ties.append(t if t.size > 1 else None)

@@ -44,8 +44,9 @@ def test_heading_and_curvature_are_consistent_with_positions(path):
     mid_heading = 0.5 * (path.heading[1:] + path.heading[:-1])
     np.testing.assert_allclose(chord_heading, mid_heading, atol=1e-3)
     np.testing.assert_allclose(np.hypot(dx, dy), path.ds, rtol=1e-3)
-    np.testing.assert_allclose(np.diff(path.heading) / path.ds,
-                               0.5 * (path.curvature[1:] + path.curvature[:-1]), atol=2e-3)
+    np.testing.assert_allclose(
+        np.diff(path.heading) / path.ds, 0.5 * (path.curvature[1:] + path.curvature[:-1]), atol=2e-3
+    )
 
 
 def test_speed_profile_respects_acceleration_limit(rect):
