@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..linalg import RANK_RTOL, mT, mv, symmetrize
 from .common import StepMatrices, col
 from .result import StepOutput
@@ -20,6 +21,7 @@ from .robust import robust_correction
 __all__ = ["dre_update"]
 
 
+@fill_doc
 def dre_update(
     x_pred: np.ndarray,
     P_pred: np.ndarray,
@@ -39,22 +41,9 @@ def dre_update(
 
     Parameters
     ----------
-    x_pred : ndarray, shape (B, n)
-    P_pred : ndarray, shape (1 | B, n, n)
-        Prediction ``x^-_k``, ``P^{x,-}_k`` (Algorithm 1, lines 2-3); ``P_pred`` has a leading axis
-        of 1 when it is shared by every trial.
-    y : ndarray, shape (B, l)
-        Measurement ``y_k`` (observed rows only: the engine drops the missing ones).
-    m : StepMatrices
-        ``C`` and ``R`` of the step.
-    theta2x, theta2v : float or ndarray of shape (B,)
-        Second-moment radii ``theta2^x``, ``theta2^v`` (``Sigma^x``, ``Sigma^v``, line 11).
-    K : float or ndarray of shape (B,)
-        Huber threshold of ``psi`` (``inf``: no clipping).
-    i_min : float or ndarray of shape (B,)
-        Fisher information factor of line 15 (1 without contamination).
-    whitening : {"symmetric", "cholesky", "range"}
-        How ``S_k^{-1/2}`` is formed (:mod:`drise_opt.filters.robust`).
+    {update_prior}
+    {m_CR}
+    {dre_radii}
     rank_rtol : float
         Relative tolerance of the rank decision on ``S_k``.
     """

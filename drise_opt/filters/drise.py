@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..linalg import RANK_RTOL, mT, mv, symmetrize
 from .common import StepMatrices, chol, col
 from .ise import input_estimate
@@ -36,6 +37,7 @@ __all__ = ["FORMS", "drise_update"]
 FORMS = ("paper", "consistent")
 
 
+@fill_doc
 def drise_update(
     x_pred: np.ndarray,
     P_pred: np.ndarray,
@@ -62,22 +64,9 @@ def drise_update(
 
     Parameters
     ----------
-    x_pred : ndarray, shape (B, n)
-    P_pred : ndarray, shape (1 | B, n, n)
-        Prediction ``x^-_k``, ``P^{x,-}_k`` (Algorithm 1, lines 2-3); ``P_pred`` has a leading axis
-        of 1 when it is shared by every trial.
-    y : ndarray, shape (B, l)
-        Measurement ``y_k`` (observed rows only: the engine drops the missing ones).
-    m : StepMatrices
-        ``C``, ``R`` and ``G`` of the step.
-    theta2x, theta2v : float or ndarray of shape (B,)
-        Second-moment radii ``theta2^x``, ``theta2^v`` (``Sigma^x``, ``Sigma^v``, line 11).
-    K : float or ndarray of shape (B,)
-        Huber threshold of ``psi`` (``inf``: no clipping).
-    i_min : float or ndarray of shape (B,)
-        Fisher information factor of line 15 (1 without contamination).
-    whitening : {"symmetric", "cholesky", "range"}
-        How ``S_k^{-1/2}`` is formed (:mod:`drise_opt.filters.robust`).
+    {update_prior}
+    {m_CRG}
+    {dre_radii}
     rank_rtol : float
         Relative tolerance of the rank decision on ``S_k``.
     form : {"paper", "consistent"}

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docs import fill_doc
 from .._validate import open_unit, positive_int
 from ..ambiguity.wasserstein import FW_MAX_ITER, FW_TOL, frank_wolfe, nominal_solution
 from ..linalg import RANK_RTOL, mT, mv, symmetrize
@@ -174,6 +175,7 @@ def wasserstein_drise_update(
     return _finish(ie, Uf, s, gains, post, Szz_lf)
 
 
+@fill_doc
 def kl_drise_update(
     x_pred: np.ndarray,
     P_pred: np.ndarray,
@@ -192,14 +194,8 @@ def kl_drise_update(
 
     Parameters
     ----------
-    x_pred : ndarray, shape (B, n)
-    P_pred : ndarray, shape (1 | B, n, n)
-        Prediction ``x^-_k``, ``P^{x,-}_k`` (Algorithm 1, lines 2-3); ``P_pred`` has a leading axis
-        of 1 when it is shared by every trial.
-    y : ndarray, shape (B, l)
-        Measurement ``y_k`` (observed rows only: the engine drops the missing ones).
-    m : StepMatrices
-        ``C``, ``R`` and ``G`` of the step.
+    {update_prior}
+    {m_CRG}
     tolerance : float or ndarray of shape (B,)
         Relative-entropy tolerance ``c >= 0`` of the tilt of ``P*``.
     rank_rtol : float

@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..errors import NumericalError
 from ..linalg import RANK_RTOL, first_rows_of_range, full_column_rank, mT, mv, psd_factor, symmetrize
 from .common import StepMatrices, chol_inv
@@ -127,6 +128,7 @@ def input_gain(Li: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return M, Pd
 
 
+@fill_doc
 def ise_update(
     x_pred: np.ndarray,
     P_pred: np.ndarray,
@@ -144,14 +146,8 @@ def ise_update(
 
     Parameters
     ----------
-    x_pred : ndarray, shape (B, n)
-    P_pred : ndarray, shape (1 | B, n, n)
-        Prediction ``x^-_k``, ``P^{x,-}_k`` (Algorithm 1, lines 2-3); ``P_pred`` has a leading axis
-        of 1 when it is shared by every trial.
-    y : ndarray, shape (B, l)
-        Measurement ``y_k`` (observed rows only: the engine drops the missing ones).
-    m : StepMatrices
-        ``C``, ``R`` and ``G`` of the step.
+    {update_prior}
+    {m_CRG}
     rank_rtol : float
         Relative tolerance of the rank decision on ``S`` (rank ``l - p`` in exact arithmetic).
     """

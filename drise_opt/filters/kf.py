@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..linalg import mT, mv, symmetrize
 from .common import StepMatrices, chol_inv
 from .result import StepOutput
@@ -11,6 +12,7 @@ from .result import StepOutput
 __all__ = ["kf_update"]
 
 
+@fill_doc
 def kf_update(x_pred: np.ndarray, P_pred: np.ndarray, y: np.ndarray, m: StepMatrices) -> StepOutput:
     """Kalman measurement update (batched; see :mod:`drise_opt.filters.common` for the contract).
 
@@ -20,14 +22,8 @@ def kf_update(x_pred: np.ndarray, P_pred: np.ndarray, y: np.ndarray, m: StepMatr
 
     Parameters
     ----------
-    x_pred : ndarray, shape (B, n)
-    P_pred : ndarray, shape (1 | B, n, n)
-        Prediction ``x^-_k``, ``P^{x,-}_k`` (Algorithm 1, lines 2-3); ``P_pred`` has a leading axis
-        of 1 when it is shared by every trial.
-    y : ndarray, shape (B, l)
-        Measurement ``y_k`` (observed rows only: the engine drops the missing ones).
-    m : StepMatrices
-        ``C`` and ``R`` of the step.
+    {update_prior}
+    {m_CR}
     """
     C, R = m.C, m.R
     s = y - mv(C, x_pred)

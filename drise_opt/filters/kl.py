@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..ambiguity.kl import KLSet, theta_from_eigenvalues
 from ..errors import NumericalError
 from ..linalg import mT, symmetrize
@@ -71,6 +72,7 @@ def _describe(tolerance: Any) -> str:
     return f"per trial, max {float(np.max(tolerance)):.6g}"
 
 
+@fill_doc
 def kl_update(x_pred: np.ndarray, P_pred: np.ndarray, y: np.ndarray, m: StepMatrices, *, tolerance: Any) -> StepOutput:
     """KL-robust measurement update: :func:`~drise_opt.filters.kf_update` with the prior ``V``.
 
@@ -79,14 +81,8 @@ def kl_update(x_pred: np.ndarray, P_pred: np.ndarray, y: np.ndarray, m: StepMatr
 
     Parameters
     ----------
-    x_pred : ndarray, shape (B, n)
-    P_pred : ndarray, shape (1 | B, n, n)
-        Prediction ``x^-_k``, ``P^{x,-}_k`` (Algorithm 1, lines 2-3); ``P_pred`` has a leading axis
-        of 1 when it is shared by every trial.
-    y : ndarray, shape (B, l)
-        Measurement ``y_k`` (observed rows only: the engine drops the missing ones).
-    m : StepMatrices
-        ``C`` and ``R`` of the step.
+    {update_prior}
+    {m_CR}
     tolerance : float or ndarray of shape (B,)
         Relative-entropy tolerance ``c >= 0``.
     """

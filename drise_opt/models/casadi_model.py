@@ -42,6 +42,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from .._docs import fill_doc
 from .._validate import positive
 from ..errors import DimensionError, ParameterRangeError
 from .discretization import check_method, discretize
@@ -352,14 +353,13 @@ class CasadiModel:
         )
 
     # ------------------------------------------------------------------ single point
+    @fill_doc
     def f(self, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Continuous dynamics ``x' = f(x, u, d)``.
 
         Parameters
         ----------
-        x : ndarray, shape (n,)
-        u : ndarray, shape (m,)
-        d : ndarray, shape (p,)
+        {model_point}
 
         Returns
         -------
@@ -368,14 +368,13 @@ class CasadiModel:
         out = self._functions.f(*self._point(x, u, d))
         return _vec(out)
 
+    @fill_doc
     def discrete(self, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Discrete map ``x_{k+1} = F(x_k, u_k, d_k)`` (noise-free part of eq. (1)).
 
         Parameters
         ----------
-        x : ndarray, shape (n,)
-        u : ndarray, shape (m,)
-        d : ndarray, shape (p,)
+        {model_point}
 
         Returns
         -------
@@ -383,14 +382,13 @@ class CasadiModel:
         """
         return _vec(self._functions.F(*self._point(x, u, d)))
 
+    @fill_doc
     def jacobians(self, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> ModelJacobians:
         """Jacobians ``A = dF/dx``, ``B = dF/du``, ``G = dF/dd`` of the discrete map at ``(x, u, d)``.
 
         Parameters
         ----------
-        x : ndarray, shape (n,)
-        u : ndarray, shape (m,)
-        d : ndarray, shape (p,)
+        {model_point}
 
         Returns
         -------
@@ -427,14 +425,13 @@ class CasadiModel:
         return _mat(self._functions.C(_vector("x", x, self._n)))
 
     # ------------------------------------------------------------------ batches
+    @fill_doc
     def f_batch(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Continuous dynamics at ``N`` points.
 
         Parameters
         ----------
-        X : ndarray, shape (N, n)
-        U : ndarray, shape (N, m)
-        D : ndarray, shape (N, p)
+        {model_batch}
 
         Returns
         -------
@@ -443,14 +440,13 @@ class CasadiModel:
         """
         return self._state_rows("f", X, U, D)
 
+    @fill_doc
     def discrete_batch(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> np.ndarray:
         """Discrete map at ``N`` points (``casadi.Function.map``).
 
         Parameters
         ----------
-        X : ndarray, shape (N, n)
-        U : ndarray, shape (N, m)
-        D : ndarray, shape (N, p)
+        {model_batch}
 
         Returns
         -------
@@ -459,14 +455,13 @@ class CasadiModel:
         """
         return self._state_rows("F", X, U, D)
 
+    @fill_doc
     def jacobians_batch(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> ModelJacobians:
         """Jacobians of the discrete map at ``N`` points.
 
         Parameters
         ----------
-        X : ndarray, shape (N, n)
-        U : ndarray, shape (N, m)
-        D : ndarray, shape (N, p)
+        {model_batch}
 
         Returns
         -------
@@ -512,6 +507,7 @@ class CasadiModel:
             return np.zeros((0, self._l, self._n))
         return _stack(self._mapped("C", N)(Xa.T), N, self._l, self._n)
 
+    @fill_doc
     def linearize_batch(self, X: np.ndarray, U: np.ndarray, D: np.ndarray) -> ModelLinearization:
         """One extended-filter prediction at ``N`` points in one mapped call of a fused function.
 
@@ -522,9 +518,7 @@ class CasadiModel:
 
         Parameters
         ----------
-        X : ndarray, shape (N, n)
-        U : ndarray, shape (N, m)
-        D : ndarray, shape (N, p)
+        {model_batch}
 
         Returns
         -------
