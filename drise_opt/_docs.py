@@ -56,6 +56,16 @@ U : ndarray, shape (N, m)
     Controls, one a row.
 D : ndarray, shape (N, p)
     Unknown inputs, one a row.""",
+    "validator_real": """\
+name : str
+    The argument's name, for the message.
+value : object
+    A real number.""",
+    "chunk_key": """\
+point : int
+    Index of the grid point.
+start, stop : int
+    The chunk's runs ``range(start, stop)``.""",
 }
 
 _PLACEHOLDER = re.compile(r"^(?P<indent>[ \t]*)\{(?P<name>[A-Za-z_][A-Za-z0-9_]*)\}[ \t]*$", re.MULTILINE)

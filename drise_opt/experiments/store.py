@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..errors import ParameterRangeError
 
 __all__ = ["SweepStore", "StoreMismatchError"]
@@ -96,27 +97,23 @@ class SweepStore:
     def _file(self, point: int, start: int, stop: int) -> Path:
         return self.path / f"p{point:05d}_r{start}-{stop}{self.suffix}"
 
+    @fill_doc
     def has(self, point: int, start: int, stop: int) -> bool:
         """True when the chunk is stored.
 
         Parameters
         ----------
-        point : int
-            Index of the grid point.
-        start, stop : int
-            The chunk's runs ``range(start, stop)``.
+        {chunk_key}
         """
         return self._file(point, start, stop).exists()
 
+    @fill_doc
     def save(self, point: int, start: int, stop: int, table: Any) -> None:
         """Write one chunk atomically.
 
         Parameters
         ----------
-        point : int
-            Index of the grid point.
-        start, stop : int
-            The chunk's runs ``range(start, stop)``.
+        {chunk_key}
         table : pandas.DataFrame
             The chunk's per-run rows.
         """
@@ -128,15 +125,13 @@ class SweepStore:
             table.to_pickle(tmp)
         os.replace(tmp, f)
 
+    @fill_doc
     def load(self, point: int, start: int, stop: int) -> Any:
         """Read one chunk.
 
         Parameters
         ----------
-        point : int
-            Index of the grid point.
-        start, stop : int
-            The chunk's runs ``range(start, stop)``.
+        {chunk_key}
         """
         import pandas as pd
 

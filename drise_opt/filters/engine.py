@@ -237,6 +237,7 @@ def _nonfinite(out: StepOutput, B: int) -> np.ndarray:
     return bad | np.broadcast_to(Pbad, (B,))
 
 
+@np.errstate(over="ignore", invalid="ignore", divide="ignore")  # checked below: non-finite is a failure
 def advance(
     kernel: FilterKernel,
     predictor: Predictor,
@@ -260,29 +261,6 @@ def advance(
     trials that failed at this step (empty unless ``record``; with ``record=False`` a failure
     raises, its message prefixed by the time step and, in a batch, the trial).
     """
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # checked below: non-finite is a failure
-        return _advance(
-            kernel, predictor, x, P, aux, i, y, u, params, l=l, p=p, missing=missing, record=record, trial_ids=trial_ids
-        )
-
-
-def _advance(
-    kernel: FilterKernel,
-    predictor: Predictor,
-    x: np.ndarray,
-    P: np.ndarray,
-    aux: Any,
-    i: int,
-    y: np.ndarray,
-    u: np.ndarray | None,
-    params: dict[str, Any],
-    *,
-    l: int,
-    p: int,
-    missing: bool,
-    record: bool,
-    trial_ids: np.ndarray | None,
-) -> tuple[StepOutput, Any, dict[int, str]]:
     B = x.shape[0]
     k = i + 1
 
