@@ -66,6 +66,11 @@ point : int
     Index of the grid point.
 start, stop : int
     The chunk's runs ``range(start, stop)``.""",
+    "member_moments": """\
+moments : Moments
+    The member's covariance and, when not ``None``, its lifted shift moment.
+nominal : Nominal
+    The nominal covariance in the SDP's units.""",
 }
 
 _PLACEHOLDER = re.compile(r"^(?P<indent>[ \t]*)\{(?P<name>[A-Za-z_][A-Za-z0-9_]*)\}[ \t]*$", re.MULTILINE)

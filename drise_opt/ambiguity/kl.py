@@ -27,6 +27,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..errors import DimensionError, NumericalError, ParameterRangeError
 from ..linalg import check_symmetric_psd, symmetrize
 from ._params import Param, ParamEquality, batch_size_of, check_range, real_param
@@ -131,6 +132,7 @@ class KLSet(ParamEquality, AmbiguitySet):
             )
         return float(self.tolerance)
 
+    @fill_doc
     def constraints(self, moments: Moments, nominal: Nominal) -> list[Any]:
         """``1/2 [tr(N^{-1} (Sigma + D)) - d + ln det N - ln det Sigma] <= c`` (needs ``N`` definite).
 
@@ -138,10 +140,7 @@ class KLSet(ParamEquality, AmbiguitySet):
 
         Parameters
         ----------
-        moments : Moments
-            The member's covariance and, when not ``None``, its lifted shift moment.
-        nominal : Nominal
-            The nominal covariance in the SDP's units.
+        {member_moments}
         """
         import cvxpy as cp
 

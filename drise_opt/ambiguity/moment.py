@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docs import fill_doc
 from ._params import Param, ParamEquality, batch_size_of, check_range, real_param
 from .protocol import AmbiguitySet, Moments, Nominal
 
@@ -94,6 +95,7 @@ class MomentSet(ParamEquality, AmbiguitySet):
             )
         return float(self.theta1), float(self.theta2), float(self.theta3)
 
+    @fill_doc
     def constraints(self, moments: Moments, nominal: Nominal) -> list[Any]:
         """``theta1 N <= Sigma + D <= theta2 N``, ``D = N^{1/2} U N^{1/2}``, ``U >= 0``, ``tr U <= theta3``.
 
@@ -103,10 +105,7 @@ class MomentSet(ParamEquality, AmbiguitySet):
 
         Parameters
         ----------
-        moments : Moments
-            The member's covariance and, when not ``None``, its lifted shift moment.
-        nominal : Nominal
-            The nominal covariance in the SDP's units.
+        {member_moments}
         """
         import cvxpy as cp
 

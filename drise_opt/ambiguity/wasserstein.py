@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
+from .._docs import fill_doc
 from .._validate import open_unit, positive_int
 from ..errors import (
     DimensionError,
@@ -141,6 +142,7 @@ class WassersteinSet(ParamEquality, AmbiguitySet):
             )
         return float(self.radius)
 
+    @fill_doc
     def constraints(self, moments: Moments, nominal: Nominal) -> list[Any]:
         """``||delta||^2 + G(Sigma, N)^2 <= radius^2`` in the coupling form (note W3.2).
 
@@ -150,10 +152,7 @@ class WassersteinSet(ParamEquality, AmbiguitySet):
 
         Parameters
         ----------
-        moments : Moments
-            The member's covariance and, when not ``None``, its lifted shift moment.
-        nominal : Nominal
-            The nominal covariance in the SDP's units.
+        {member_moments}
         """
         import cvxpy as cp
 

@@ -189,7 +189,7 @@ class GelbrichSDP:
         )
 
     def _run(self) -> tuple[str, str, float]:
-        from .runner import run_problem
+        from .runner import clarabel_options, run_problem
 
         what = f"Gelbrich SDP ({self.form} form)"
         ladder = self.TOLERANCES if self.solver == "CLARABEL" else (math.nan,)
@@ -197,14 +197,7 @@ class GelbrichSDP:
             last = i == len(ladder) - 1
             opts = None
             if self.solver == "CLARABEL":
-                opts = {
-                    "CLARABEL": {
-                        "tol_gap_abs": tol,
-                        "tol_gap_rel": tol,
-                        "tol_feas": tol,
-                        "chordal_decomposition_enable": False,
-                    }
-                }
+                opts = clarabel_options(tol)
             try:
                 info = run_problem(
                     self.problem,

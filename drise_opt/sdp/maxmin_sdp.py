@@ -55,6 +55,7 @@ from ..linalg import symmetrize, symmetrize_expr
 from .closed_form import lmmse_gain
 from .conic import DirectClarabel
 from .data import SdpData
+from .runner import clarabel_options
 
 __all__ = ["MaxminSDP", "MaxminSolution"]
 
@@ -116,15 +117,7 @@ class MaxminSDP:
     #: Per-solver defaults for :func:`~drise_opt.sdp.runner.run_problem`. Iterative refinement
     #: and chordal decomposition off: ~15 % faster, the same accuracy and nearly the same
     #: (rare) "almost solved" rate on 500 random instances (3 against 2; SCS takes over then).
-    SOLVER_OPTS: ClassVar[dict[str, dict[str, Any]]] = {
-        "CLARABEL": {
-            "tol_gap_abs": 1e-8,
-            "tol_gap_rel": 1e-8,
-            "tol_feas": 1e-8,
-            "chordal_decomposition_enable": False,
-            "iterative_refinement_enable": False,
-        }
-    }
+    SOLVER_OPTS: ClassVar[dict[str, dict[str, Any]]] = clarabel_options(1e-8, iterative_refinement=False)
 
     def __init__(self, n: int, l: int, p: int = 0) -> None:
         self.n, self.l, self.p = n, l, p

@@ -38,6 +38,7 @@ from ..ambiguity.moment import MomentSet
 from ..linalg import symmetrize
 from .conic import DirectClarabel
 from .data import SdpData, effective_radius
+from .runner import clarabel_options
 
 __all__ = ["MinimaxEpigraphSDP", "MinimaxSDP", "MinimaxSolution"]
 
@@ -78,15 +79,7 @@ class MinimaxSDP:
     #: Chordal decomposition only adds overhead for these small dense cones. Iterative
     #: refinement off: ~20 % faster, the same statuses and the same or better accuracy on 300
     #: random instances.
-    SOLVER_OPTS: ClassVar[dict[str, dict[str, Any]]] = {
-        "CLARABEL": {
-            "tol_gap_abs": 1e-9,
-            "tol_gap_rel": 1e-9,
-            "tol_feas": 1e-9,
-            "chordal_decomposition_enable": False,
-            "iterative_refinement_enable": False,
-        }
-    }
+    SOLVER_OPTS: ClassVar[dict[str, dict[str, Any]]] = clarabel_options(1e-9, iterative_refinement=False)
 
     def __init__(self, n: int, l: int, p: int = 0) -> None:
         self.n, self.l, self.p = n, l, p

@@ -42,6 +42,7 @@ __all__ = [
     "SOLVER_ERROR",
     "RunInfo",
     "check_solver",
+    "clarabel_options",
     "check_solver_opts",
     "run_problem",
     "sdp_solvers",
@@ -181,6 +182,35 @@ def _attempt_direct(
     except cp.error.SolverError as exc:
         status, detail = SOLVER_ERROR, f" ({exc})"
     return status, detail, time.perf_counter() - t0
+
+
+def clarabel_options(tol: float, *, iterative_refinement: bool = True) -> dict[str, dict[str, Any]]:
+    """Per-problem Clarabel settings (``problem_opts`` of :func:`run_problem`) at one tolerance.
+
+    The gap and feasibility tolerances are all ``tol``; chordal decomposition is off (it only adds
+    overhead for the small dense cones of this package).
+
+    Parameters
+    ----------
+    tol : float
+        ``tol_gap_abs``, ``tol_gap_rel`` and ``tol_feas``.
+    iterative_refinement : bool
+        ``False`` adds ``iterative_refinement_enable=False`` (default: Clarabel's own setting).
+
+    Returns
+    -------
+    dict
+        ``{"CLARABEL": {...}}``.
+    """
+    opts: dict[str, Any] = {
+        "tol_gap_abs": tol,
+        "tol_gap_rel": tol,
+        "tol_feas": tol,
+        "chordal_decomposition_enable": False,
+    }
+    if not iterative_refinement:
+        opts["iterative_refinement_enable"] = False
+    return {"CLARABEL": opts}
 
 
 class RunInfo(NamedTuple):

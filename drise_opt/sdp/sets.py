@@ -61,7 +61,7 @@ from ..errors import SolverFailure
 from ..linalg import symmetrize, symmetrize_expr
 from .closed_form import WorstCase, lmmse_gain
 from .kl_polish import kl_largest_trace_kkt
-from .runner import run_problem
+from .runner import clarabel_options, run_problem
 
 if TYPE_CHECKING:
     from typing_extensions import TypeIs
@@ -193,14 +193,7 @@ class SetsSDP:
             last = i == len(ladder) - 1
             opts = None
             if tol is not None:
-                opts = {
-                    "CLARABEL": {
-                        "tol_gap_abs": tol,
-                        "tol_gap_rel": tol,
-                        "tol_feas": tol,
-                        "chordal_decomposition_enable": False,
-                    }
-                }
+                opts = clarabel_options(tol)
             try:
                 return run_problem(
                     problem,
