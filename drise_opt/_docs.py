@@ -71,6 +71,11 @@ moments : Moments
     The member's covariance and, when not ``None``, its lifted shift moment.
 nominal : Nominal
     The nominal covariance in the SDP's units.""",
+    "least_favourable": """\
+nominal : ndarray, shape (d, d)
+    Nominal covariance (caller's units).
+n : int, optional
+    ``None``: the member of largest trace; an int: the joint case (:class:`AmbiguitySet`).""",
 }
 
 _PLACEHOLDER = re.compile(r"^(?P<indent>[ \t]*)\{(?P<name>[A-Za-z_][A-Za-z0-9_]*)\}[ \t]*$", re.MULTILINE)

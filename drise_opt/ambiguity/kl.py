@@ -150,6 +150,7 @@ class KLSet(ParamEquality, AmbiguitySet):
         d = nominal.d
         return [cp.trace(Ni @ M) - cp.log_det(moments.cov) <= 2.0 * c + d - nominal.logdet]
 
+    @fill_doc
     def least_favourable_cov(self, nominal: np.ndarray, n: int | None = None) -> np.ndarray:
         """The tilt ``N (I - theta N)^{-1}`` (``n=None``) or, for a joint nominal, the posterior tilt.
 
@@ -160,10 +161,7 @@ class KLSet(ParamEquality, AmbiguitySet):
 
         Parameters
         ----------
-        nominal : ndarray, shape (d, d)
-            Nominal covariance (caller's units).
-        n : int, optional
-            ``None``: the member of largest trace; an int: the joint case (:class:`AmbiguitySet`).
+        {least_favourable}
         """
         c = self._scalar()
         N = _check_cov("nominal", nominal)

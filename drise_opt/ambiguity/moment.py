@@ -122,15 +122,13 @@ class MomentSet(ParamEquality, AmbiguitySet):
             cons.append(M >> t1 * N)
         return cons
 
+    @fill_doc
     def least_favourable_cov(self, nominal: np.ndarray, n: int | None = None) -> np.ndarray:
         """``theta2 N``: the Loewner-largest member, least favourable for every criterion here.
 
         Parameters
         ----------
-        nominal : ndarray, shape (d, d)
-            Nominal covariance (caller's units).
-        n : int, optional
-            ``None``: the member of largest trace; an int: the joint case (:class:`AmbiguitySet`).
+        {least_favourable}
         """
         _, t2, _ = self._scalars()
         return t2 * np.asarray(nominal, dtype=float)

@@ -166,16 +166,14 @@ class WassersteinSet(ParamEquality, AmbiguitySet):
             lhs = lhs + cp.trace(moments.shift)
         return [symmetrize_expr(coupling) >> 0, lhs <= r * r / nominal.scale]
 
+    @fill_doc
     def least_favourable_cov(self, nominal: np.ndarray, n: int | None = None) -> np.ndarray | None:
         """``n=None``: ``(1 + radius / sqrt(tr N))^2 N``, the largest-trace member (note W5);
         ``n``: the joint ball's least-favourable covariance by Frank-Wolfe (note W4).
 
         Parameters
         ----------
-        nominal : ndarray, shape (d, d)
-            Nominal covariance (caller's units).
-        n : int, optional
-            ``None``: the member of largest trace; an int: the joint case (:class:`AmbiguitySet`).
+        {least_favourable}
         """
         r = self._scalar_radius()
         N = np.asarray(nominal, dtype=float)
