@@ -76,6 +76,11 @@ nominal : ndarray, shape (d, d)
     Nominal covariance (caller's units).
 n : int, optional
     ``None``: the member of largest trace; an int: the joint case (:class:`AmbiguitySet`).""",
+    "result_path": """\
+result : ExperimentRun
+    The result.
+path : Path
+    The file.""",
 }
 
 _PLACEHOLDER = re.compile(r"^(?P<indent>[ \t]*)\{(?P<name>[A-Za-z_][A-Za-z0-9_]*)\}[ \t]*$", re.MULTILINE)

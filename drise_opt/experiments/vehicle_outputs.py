@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..errors import DimensionError, ParameterRangeError
 from .protocol import ExperimentRun, SummaryRow, summarize
 from .vehicle import VehicleExperiment
@@ -70,15 +71,13 @@ def config_dict(result: ExperimentRun) -> dict[str, Any]:
     }
 
 
+@fill_doc
 def write_config_json(result: ExperimentRun, path: Path) -> None:
     """Write :func:`config_dict` as indented JSON.
 
     Parameters
     ----------
-    result : ExperimentRun
-        The result.
-    path : Path
-        The file.
+    {result_path}
     """
     Path(path).write_text(json.dumps(config_dict(result), indent=2, sort_keys=False) + "\n")
 

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..plotting import plot_covariance_traces, plot_error_envelopes, plot_trajectories
 from ..sim.reference import default_reference
 from .estimators import INPUT_ESTIMATORS
@@ -125,15 +126,13 @@ def table_markdown(result: ExperimentRun) -> str:
     return "\n".join(out) + "\n"
 
 
+@fill_doc
 def write_table_csv(result: ExperimentRun, path: Path) -> None:
     """Write :func:`table_rows` as CSV.
 
     Parameters
     ----------
-    result : ExperimentRun
-        The result.
-    path : Path
-        The file.
+    {result_path}
     """
     rows = table_rows(result)
     with open(path, "w", newline="") as fh:

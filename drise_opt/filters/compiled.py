@@ -393,6 +393,28 @@ def matrix_rows(stack: np.ndarray | None, shape: tuple[int, int], N: int) -> np.
     return np.reshape(np.swapaxes(stack, -1, -2), (stack.shape[0], size))
 
 
+def horizon_rows(H: Any, n: int, l: int, m: int, p: int, N: int) -> list[np.ndarray]:
+    """:func:`matrix_rows` of ``A, B, G, Q, C, R`` of a system horizon ``H``, the compiled step's order.
+
+    Parameters
+    ----------
+    H : Horizon
+        Per-step matrices (:meth:`drise_opt.LTVSystem.horizon`).
+    n, l, m, p : int
+        State, output, control and unknown-input dimensions (``B``, ``G`` are skipped when 0).
+    N : int
+        Number of steps.
+    """
+    return [
+        matrix_rows(H.A, (n, n), N),
+        matrix_rows(H.B if m else None, (n, m), N),
+        matrix_rows(H.G if p else None, (n, p), N),
+        matrix_rows(H.Q, (n, n), N),
+        matrix_rows(H.C, (l, n), N),
+        matrix_rows(H.R, (l, l), N),
+    ]
+
+
 _SIZES = {
     "x": "n",
     "P": "nn",
@@ -429,14 +451,7 @@ def run_compiled(
     """
     B, N, l = Y.shape
     n, m, p = spec.n, spec.m, spec.p
-    mats = [
-        matrix_rows(H.A, (n, n), N),
-        matrix_rows(H.B if m else None, (n, m), N),
-        matrix_rows(H.G if p else None, (n, p), N),
-        matrix_rows(H.Q, (n, n), N),
-        matrix_rows(H.C, (l, n), N),
-        matrix_rows(H.R, (l, l), N),
-    ]
+    mats = horizon_rows(H, n, l, m, p, N)
     P0r = np.reshape(np.swapaxes(P0, -1, -2), (P0.shape[0], n * n))
     wanted = [name in keep or name == "bad" for name in OUTPUTS]
     raw = None

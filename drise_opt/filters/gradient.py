@@ -24,7 +24,7 @@ import numpy as np
 from scipy.stats import norm
 
 from ..errors import DimensionError, ParameterRangeError
-from .compiled import matrix_rows, run_function
+from .compiled import horizon_rows, run_function
 
 __all__ = ["loss_gradient", "WRT", "TARGETS"]
 
@@ -89,14 +89,7 @@ def loss_gradient(
         raise DimensionError(f"truth must have shape {(N, width)} or {(B, N, width)}, got {np.shape(truth)}")
     n, l, m, p = spec.n, spec.l, spec.m, spec.p
     H = estimator.system.horizon(0, N)
-    mats = [
-        matrix_rows(H.A, (n, n), N),
-        matrix_rows(H.B if m else None, (n, m), N),
-        matrix_rows(H.G if p else None, (n, p), N),
-        matrix_rows(H.Q, (n, n), N),
-        matrix_rows(H.C, (l, n), N),
-        matrix_rows(H.R, (l, l), N),
-    ]
+    mats = horizon_rows(H, n, l, m, p, N)
     x0 = np.broadcast_to(estimator._x0b, (B, n))
     P0r = np.reshape(np.swapaxes(estimator._P0b, -1, -2), (estimator._P0b.shape[0], n * n))
     th = ca.MX.sym("theta", 4)
