@@ -81,6 +81,21 @@ result : ExperimentRun
     The result.
 path : Path
     The file.""",
+    "radius_tolerance": """\
+radius : float
+    Wasserstein radius (``WKF``, ``W-DRISE``).
+tolerance : float
+    KL tolerance (``KLKF``, ``KL-DRISE``).""",
+    "experiment_methods": """\
+methods : tuple of str
+    Estimators by name (:mod:`drise_opt.experiments.estimators`) and ``"measurement only"``.""",
+    "linear_runs": """\
+config : LinearScenario
+    The scenario.
+runs : iterable of int
+    Run indices.
+seed : int
+    Master seed.""",
 }
 
 _PLACEHOLDER = re.compile(r"^(?P<indent>[ \t]*)\{(?P<name>[A-Za-z_][A-Za-z0-9_]*)\}[ \t]*$", re.MULTILINE)

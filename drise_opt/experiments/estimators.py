@@ -35,6 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..ambiguity import Contamination, KLSet, MomentSet, WassersteinSet
 from ..errors import DimensionError, ParameterRangeError
 from ..filters import (
@@ -171,6 +172,7 @@ def linear_estimators(s: EstimatorSettings, methods: Sequence[str]) -> dict[str,
     return {m: facs[m] for m in methods if m != _BASELINE}
 
 
+@fill_doc
 class ExtendedSetFilter(ExtendedEstimator):
     """An update kernel of the Wasserstein, KL or SDP filters on the linearised model.
 
@@ -184,10 +186,7 @@ class ExtendedSetFilter(ExtendedEstimator):
         As for :class:`~drise_opt.filters.ExtendedEstimator`.
     kind : {"WKF", "KLKF", "W-DRISE", "KL-DRISE", "SDP"}
         The filter.
-    radius : float
-        Wasserstein radius (``WKF``, ``W-DRISE``).
-    tolerance : float
-        KL tolerance (``KLKF``, ``KL-DRISE``).
+    {radius_tolerance}
     state_set, noise_set : MomentSet
         The sets of the ``SDP`` filter.
     """

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..ambiguity import Contamination, MomentSet
 from ..errors import ParameterRangeError
 from ..filters.drise import FORMS
@@ -44,6 +45,7 @@ X0 = np.zeros(4)
 P0 = np.diag([1.0, 1.0, 0.1, 0.1])
 
 
+@fill_doc
 @dataclass(frozen=True)
 class LinearScenario:
     """Parameters of the linear example (defaults are the demo's).
@@ -66,12 +68,8 @@ class LinearScenario:
         The moment-set and contamination settings of DRE and DRISE.
     form : {"paper", "consistent"}
         DRISE's form (``"consistent"``: a PSD ``S_k`` for every theta).
-    radius : float
-        Wasserstein radius (``WKF``, ``W-DRISE``).
-    tolerance : float
-        KL tolerance (``KLKF``, ``KL-DRISE``).
-    methods : tuple of str
-        Estimators by name (:mod:`drise_opt.experiments.estimators`) and ``"measurement only"``.
+    {radius_tolerance}
+    {experiment_methods}
     """
 
     dt: float = 0.1
@@ -237,6 +235,7 @@ class LinearExperiment:
         """The demo's scenario."""
         return LinearScenario()
 
+    @fill_doc
     def simulate(
         self, config: LinearScenario, runs: Iterable[int], seed: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -244,26 +243,17 @@ class LinearExperiment:
 
         Parameters
         ----------
-        config : LinearScenario
-            The scenario.
-        runs : iterable of int
-            Run indices.
-        seed : int
-            Master seed.
+        {linear_runs}
         """
         return simulate_linear_batch(config, (run_rng(seed, r) for r in runs))
 
+    @fill_doc
     def run(self, config: LinearScenario, runs: Iterable[int], seed: int) -> Any:
         """One row per run x method: ``rmse_x``, ``rmse_d`` (NaN without input estimate), failure.
 
         Parameters
         ----------
-        config : LinearScenario
-            The scenario.
-        runs : iterable of int
-            Run indices.
-        seed : int
-            Master seed.
+        {linear_runs}
         """
         import pandas as pd
 

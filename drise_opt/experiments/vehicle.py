@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..ambiguity import Contamination, MomentSet
 from ..errors import ParameterRangeError
 from ..models import kinematic_bicycle
@@ -67,6 +68,7 @@ EXTRA_METHODS = ("DRISE (clip d)",)
 PLANTS = ("single-track", "kinematic")
 
 
+@fill_doc
 @dataclass(frozen=True)
 class VehicleExperiment:
     """Settings of the vehicle experiment (module docstring for the defaults).
@@ -91,12 +93,8 @@ class VehicleExperiment:
         The moment-set and contamination settings of DRE and DRISE.
     form : {"paper", "consistent"}
         DRISE's form.
-    radius : float
-        Wasserstein radius (``WKF``, ``W-DRISE``).
-    tolerance : float
-        KL tolerance (``KLKF``, ``KL-DRISE``).
-    methods : tuple of str
-        Estimators by name (:mod:`drise_opt.experiments.estimators`) and ``"measurement only"``.
+    {radius_tolerance}
+    {experiment_methods}
     Q, R : ndarray
         The filters' process- and measurement-noise covariances (the paper's by default).
     """
