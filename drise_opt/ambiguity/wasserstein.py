@@ -306,6 +306,20 @@ def bayes_posterior(Sigma: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return K, symmetrize(post)
 
 
+def bayes_fields(Sigma: np.ndarray, n: int) -> dict[str, Any]:
+    """The :class:`LeastFavourable` fields fixed by ``Sigma*``: ``covariance, gain, posterior, value``.
+
+    Parameters
+    ----------
+    Sigma : ndarray, shape (n + l, n + l)
+        The least-favourable joint covariance (stored as given, not copied).
+    n : int
+        Dimension of ``x``.
+    """
+    K, post = bayes_posterior(Sigma, n)
+    return {"covariance": Sigma, "gain": K, "posterior": post, "value": float(np.trace(post))}
+
+
 def mmse(Sigma: np.ndarray, n: int) -> float:
     """``tr(Sigma_xx - Sigma_xy Sigma_yy^{-1} Sigma_yx)``: the minimum MSE of ``x`` given ``y``."""
     return float(np.trace(bayes_posterior(Sigma, n)[1]))
@@ -350,12 +364,8 @@ def _check_joint(name: str, Sigma_nom: np.ndarray, n: int) -> np.ndarray:
 
 def nominal_solution(Sigma_nom: np.ndarray, n: int) -> LeastFavourable:
     """The radius-0 answer: ``Sigma* = Sigma_nom`` and its Bayes (Kalman) gain."""
-    K, post = bayes_posterior(Sigma_nom, n)
     return LeastFavourable(
-        covariance=Sigma_nom.copy(),
-        gain=K,
-        posterior=post,
-        value=float(np.trace(post)),
+        **bayes_fields(Sigma_nom.copy(), n),
         distance=0.0,
         radius=0.0,
         algorithm="nominal",
@@ -567,12 +577,8 @@ def frank_wolfe(
             "slows down when this exceeds about 1); use algorithm='sdp'"
         )
     Sigma = S * c
-    K, post = bayes_posterior(Sigma, n)
     return LeastFavourable(
-        covariance=Sigma,
-        gain=K,
-        posterior=post,
-        value=float(np.trace(post)),
+        **bayes_fields(Sigma, n),
         distance=gelbrich_distance(Sigma, Sigma_nom),
         radius=float(radius),
         algorithm="frank-wolfe",

@@ -21,7 +21,7 @@ from ..ambiguity.wasserstein import (
     WassersteinSet,
     _check_joint,
     _is_definite,
-    bayes_posterior,
+    bayes_fields,
     gelbrich_distance,
     nominal_solution,
 )
@@ -167,14 +167,10 @@ class GelbrichSDP:
         self.budget.value = radius * radius / c - float(np.trace(Sn))
         status, used, tol = self._run()
         Sigma = symmetrize(np.asarray(self.Sigma.value, dtype=float)) * c
-        K, post = bayes_posterior(Sigma, self.n)
         stats = self.problem.solver_stats
         iters = int(stats.num_iters) if stats is not None and stats.num_iters is not None else -1
         return LeastFavourable(
-            covariance=Sigma,
-            gain=K,
-            posterior=post,
-            value=float(np.trace(post)),
+            **bayes_fields(Sigma, self.n),
             distance=gelbrich_distance(Sigma, Sigma_nom),
             radius=radius,
             algorithm=f"sdp-{self.form}",
