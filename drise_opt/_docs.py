@@ -96,6 +96,13 @@ runs : iterable of int
     Run indices.
 seed : int
     Master seed.""",
+    "gelbrich_ball": """\
+Sigma_nom : ndarray, shape (n + l, n + l)
+    Nominal joint covariance of ``(x, y)`` (positive definite).
+n : int
+    Dimension of ``x``.
+radius : float
+    Gelbrich radius ``> 0`` (caller's units).""",
 }
 
 _PLACEHOLDER = re.compile(r"^(?P<indent>[ \t]*)\{(?P<name>[A-Za-z_][A-Za-z0-9_]*)\}[ \t]*$", re.MULTILINE)

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..errors import DimensionError, NumericalError, ParameterRangeError
 from ..linalg import check_symmetric_psd, symmetrize
 
@@ -176,6 +177,7 @@ class _Dual:
         return b
 
 
+@fill_doc
 def gelbrich_worst_case(K: np.ndarray, Sigma_nom: np.ndarray, n: int, radius: float) -> tuple[float, np.ndarray]:
     """Worst-case MSE of the gain ``K`` over the Gelbrich ball around ``Sigma_nom``, and its member.
 
@@ -185,12 +187,7 @@ def gelbrich_worst_case(K: np.ndarray, Sigma_nom: np.ndarray, n: int, radius: fl
     ----------
     K : ndarray, shape (n, l)
         The gain (estimate ``x_bar + K (y - C x_bar)``).
-    Sigma_nom : ndarray, shape (n + l, n + l)
-        Nominal joint covariance of ``(x, y)`` (positive definite).
-    n : int
-        Dimension of ``x``.
-    radius : float
-        Gelbrich radius ``> 0`` (caller's units).
+    {gelbrich_ball}
 
     Returns
     -------
@@ -210,6 +207,7 @@ def gelbrich_worst_case(K: np.ndarray, Sigma_nom: np.ndarray, n: int, radius: fl
     return f * c, Z * c
 
 
+@fill_doc
 def gelbrich_minimax(
     Sigma_nom: np.ndarray,
     n: int,
@@ -223,12 +221,7 @@ def gelbrich_minimax(
 
     Parameters
     ----------
-    Sigma_nom : ndarray, shape (n + l, n + l)
-        Nominal joint covariance of ``(x, y)`` (positive definite).
-    n : int
-        Dimension of ``x``.
-    radius : float
-        Gelbrich radius ``> 0`` (caller's units).
+    {gelbrich_ball}
     K0 : ndarray, shape (n, l), optional
         Starting gain (e.g. an SDP's); default the nominal (Kalman) gain.
     tol : float
