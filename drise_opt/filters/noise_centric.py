@@ -32,13 +32,13 @@ import numpy as np
 
 from ..ambiguity.noise import NoiseCentricSet
 from ..errors import ParameterRangeError
-from ..linalg import mv, symmetrize
+from ..linalg import symmetrize
 from ..systems import LTVSystem
-from .common import StepMatrices, chol_inv
+from .common import StepMatrices
 from .engine import FilterKernel
 from .estimators import Estimator
-from .ise import input_estimate
 from .result import StepOutput
+from .sdp_robust import gain_output
 
 __all__ = ["NoiseCentricFilter", "noise_centric_update"]
 
@@ -91,21 +91,9 @@ def noise_centric_update(
         else:
             sol = NoiseCentricSDP(Ab, Cb, Qb, Rb, sets, Gb, solver=solver, closed_form=closed_form).step(propagated)
             gains[b], post[b], priors[b], noises[b] = sol.gain, sol.P, sol.P_pred, sol.Sigma_v
-    s = y - mv(C, x_pred)
-    S = symmetrize(C @ priors @ np.swapaxes(C, -1, -2) + noises)
-    Li = chol_inv(S, "the least-favourable innovation covariance C P^-* C^T + Sigma_v*")
-    out = dict(
-        x=x_pred + mv(gains, s),
-        P=post,
-        innovation=s,
-        normalized_innovation=mv(Li, s),
-        S_rank=np.full(Bs, l),
-        S_min_eig=np.linalg.eigvalsh(S)[:, 0],
-    )
-    if G is not None:
-        ie = input_estimate(x_pred, priors, y, C, noises, G)  # Steps 2-3 on the least-favourable model
-        out.update(d=ie.d, Pd=ie.Pd)
-    return StepOutput(**out)
+    # Steps 2-3 on the least-favourable model
+    what = "the least-favourable innovation covariance C P^-* C^T + Sigma_v*"
+    return gain_output(x_pred, y, C, G, gains, post, priors, noises, what)
 
 
 class NoiseCentricFilter(Estimator):

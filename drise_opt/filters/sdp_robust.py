@@ -162,9 +162,47 @@ def sdp_robust_update(
             Pb, Cb, Rb, G=Gb, state_set=state_set, noise_set=noise_set, joint_set=joint_set, solver=solver
         )
         gains[b], post[b] = res.gain, symmetrize(res.posterior_cov)
+    # Steps 2-3 (typeset lines 4-10) on the nominal model
+    return gain_output(x_pred, y, C, G, gains, post, P_pred, R, "the nominal innovation covariance C P^- C^T + R")
+
+
+def gain_output(
+    x_pred: np.ndarray,
+    y: np.ndarray,
+    C: np.ndarray,
+    G: np.ndarray | None,
+    gains: np.ndarray,
+    post: np.ndarray,
+    prior: np.ndarray,
+    noise: np.ndarray,
+    what: str,
+) -> StepOutput:
+    """The step output of per-trial ``gains`` with error covariances ``post``, innovation statistics
+    from the model ``(prior, noise)`` and, with ``G``, the input estimate of Steps 2-3 on it.
+
+    Parameters
+    ----------
+    x_pred : ndarray, shape (B, n)
+        Prediction ``x^-_k``.
+    y : ndarray, shape (B, l)
+        Measurement.
+    C : ndarray, shape (1 | B, l, n)
+        Measurement matrix.
+    G : ndarray, shape (1 | B, n, p), or None
+        Unknown-input matrix (``None``: no input estimate).
+    gains : ndarray, shape (B, n, l)
+        The gains: ``x = x^- + K (y - C x^-)``.
+    post : ndarray, shape (B, n, n)
+        Their error covariances.
+    prior, noise : ndarray, shape (1 | B, n, n) and (1 | B, l, l)
+        The prior and noise covariances of the innovation ``S = C prior C^T + noise``.
+    what : str
+        Name of ``S`` in the error raised when it is not positive definite.
+    """
+    l = y.shape[-1]
     s = y - mv(C, x_pred)
-    S = symmetrize(C @ P_pred @ np.swapaxes(C, -1, -2) + R)
-    Li = chol_inv(S, "the nominal innovation covariance C P^- C^T + R")
+    S = symmetrize(C @ prior @ np.swapaxes(C, -1, -2) + noise)
+    Li = chol_inv(S, what)
     out = dict(
         x=x_pred + mv(gains, s),
         P=post,
@@ -174,7 +212,7 @@ def sdp_robust_update(
         S_min_eig=np.linalg.eigvalsh(S)[:, 0],
     )
     if G is not None:
-        ie = input_estimate(x_pred, P_pred, y, C, R, G)  # Steps 2-3, typeset lines 4-10
+        ie = input_estimate(x_pred, prior, y, C, noise, G)
         out.update(d=ie.d, Pd=ie.Pd)
     return StepOutput(**out)
 
