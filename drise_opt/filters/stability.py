@@ -94,14 +94,28 @@ def clipped_stability(estimator: Any, steps: int = 2000) -> SaturatedDynamics:
     )
     H = system.matrices_at(1)
     P_pred = H.A @ res.P[-1] @ H.A.T + H.Q
-    prm = estimator._params
+    return saturated_dynamics_of(symmetrize(P_pred), H, estimator._params)
+
+
+def saturated_dynamics_of(P_pred: np.ndarray, H: Any, params: dict[str, Any]) -> SaturatedDynamics:
+    """:func:`saturated_error_dynamics` at ``P_pred`` with the matrices ``H`` and a kernel's ``params``.
+
+    Parameters
+    ----------
+    P_pred : ndarray, shape (n, n)
+        Prediction covariance.
+    H : StepMatrices-like
+        ``A``, ``C``, ``R``, ``G`` of the step.
+    params : dict
+        The kernel parameters (``theta2x``, ``theta2v``, ``form``; the defaults when absent).
+    """
     return saturated_error_dynamics(
-        symmetrize(P_pred),
+        P_pred,
         H.A,
         H.C,
         H.R,
         H.G,
-        theta2x=float(prm.get("theta2x", 1.0)),
-        theta2v=float(prm.get("theta2v", 1.0)),
-        form=prm.get("form", "paper"),
+        theta2x=float(params.get("theta2x", 1.0)),
+        theta2v=float(params.get("theta2v", 1.0)),
+        form=params.get("form", "paper"),
     )

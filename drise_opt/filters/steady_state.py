@@ -508,16 +508,7 @@ def _saturated(estimator: Any, params: dict[str, Any], H: Any, P_pred: np.ndarra
         return None, math.nan
     if H.G is None or params.get("clip_input", False) or "form" not in params:
         return H.A.copy(), _radius(H.A)  # DRE, clip_input: every correction is bounded
-    from .stability import saturated_error_dynamics
+    from .stability import saturated_dynamics_of
 
-    sd = saturated_error_dynamics(
-        P_pred,
-        H.A,
-        H.C,
-        H.R,
-        H.G,
-        theta2x=float(params.get("theta2x", 1.0)),
-        theta2v=float(params.get("theta2v", 1.0)),
-        form=params.get("form", "paper"),
-    )
+    sd = saturated_dynamics_of(P_pred, H, params)
     return sd.matrix, sd.spectral_radius
