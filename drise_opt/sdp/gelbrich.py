@@ -25,7 +25,7 @@ from ..ambiguity.wasserstein import (
     gelbrich_distance,
     nominal_solution,
 )
-from ..errors import DimensionError, NotPositiveDefiniteError, ParameterRangeError, SolverFailure
+from ..errors import DimensionError, NotPositiveDefiniteError, ParameterRangeError
 from ..linalg import check_shape, psd_sqrt, symmetrize, symmetrize_expr
 
 __all__ = ["GelbrichSDP", "cached_sdp", "least_favourable_sdp"]
@@ -185,30 +185,18 @@ class GelbrichSDP:
         )
 
     def _run(self) -> tuple[str, str, float]:
-        from .runner import clarabel_options, run_problem
+        from .runner import run_ladder
 
         what = f"Gelbrich SDP ({self.form} form)"
-        ladder = self.TOLERANCES if self.solver == "CLARABEL" else (math.nan,)
-        for i, tol in enumerate(ladder):
-            last = i == len(ladder) - 1
-            opts = None
-            if self.solver == "CLARABEL":
-                opts = clarabel_options(tol)
-            try:
-                info = run_problem(
-                    self.problem,
-                    what=what,
-                    solver=self.solver,
-                    fallback=self.fallback if last else None,
-                    solver_opts=self.solver_opts,
-                    problem_opts=opts,
-                )
-            except SolverFailure:
-                if last:
-                    raise
-                continue
-            return str(info[0]), str(info[1]), tol  # (status, solver used, ...)
-        raise AssertionError("unreachable")  # pragma: no cover
+        info, tol = run_ladder(
+            self.problem,
+            self.TOLERANCES,
+            what=what,
+            solver=self.solver,
+            fallback=self.fallback,
+            solver_opts=self.solver_opts,
+        )
+        return str(info[0]), str(info[1]), tol  # (status, solver used, ...)
 
     def for_size(self, n: int, l: int) -> GelbrichSDP:
         """This problem if it has sizes ``(n, l)``, else a sibling with the same settings (built once).

@@ -27,9 +27,10 @@ solve.
 from __future__ import annotations
 
 import difflib
+import math
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 import cvxpy as cp
@@ -44,6 +45,7 @@ __all__ = [
     "check_solver",
     "clarabel_options",
     "check_solver_opts",
+    "run_ladder",
     "run_problem",
     "sdp_solvers",
 ]
@@ -315,3 +317,51 @@ def run_problem(
             solver=fallback,
         )
     raise SolverFailure(f"{what} not solved to optimality: {first}", status=status, solver=solver)
+
+
+def run_ladder(
+    problem: cp.Problem,
+    tolerances: Sequence[float],
+    *,
+    what: str,
+    solver: str,
+    fallback: str | None,
+    solver_opts: Mapping[str, Any] | None,
+) -> tuple[RunInfo, float]:
+    """:func:`run_problem` down a ladder of Clarabel tolerances, the fallback only on the last rung.
+
+    With another primary solver there is one attempt, without per-problem options.
+
+    Parameters
+    ----------
+    problem : cvxpy.Problem
+        The built problem.
+    tolerances : sequence of float
+        Clarabel tolerances (:func:`clarabel_options`), tried in order until one solves.
+    what, solver, fallback, solver_opts
+        As for :func:`run_problem`.
+
+    Returns
+    -------
+    tuple of (RunInfo, float)
+        The successful run and its tolerance (NaN with a solver other than Clarabel).
+    """
+    clarabel = solver == "CLARABEL"
+    ladder = tuple(tolerances) if clarabel else (math.nan,)
+    for i, tol in enumerate(ladder):
+        last = i == len(ladder) - 1
+        try:
+            info = run_problem(
+                problem,
+                what=what,
+                solver=solver,
+                fallback=fallback if last else None,
+                solver_opts=solver_opts,
+                problem_opts=clarabel_options(tol) if clarabel else None,
+            )
+        except SolverFailure:
+            if last:
+                raise
+            continue
+        return info, tol
+    raise AssertionError("unreachable")  # pragma: no cover

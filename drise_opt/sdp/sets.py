@@ -61,7 +61,7 @@ from ..errors import SolverFailure
 from ..linalg import symmetrize, symmetrize_expr
 from .closed_form import WorstCase, lmmse_gain
 from .kl_polish import kl_largest_trace_kkt
-from .runner import clarabel_options, run_problem
+from .runner import run_ladder
 
 if TYPE_CHECKING:
     from typing_extensions import TypeIs
@@ -188,25 +188,14 @@ class SetsSDP:
         return scale, cons, M, ("independent", Sx, Sv, Dx, Dv)
 
     def _run(self, problem: cp.Problem, what: str):
-        ladder = self.TOLERANCES if self.solver == "CLARABEL" else (None,)
-        for i, tol in enumerate(ladder):
-            last = i == len(ladder) - 1
-            opts = None
-            if tol is not None:
-                opts = clarabel_options(tol)
-            try:
-                return run_problem(
-                    problem,
-                    what=what,
-                    solver=self.solver,
-                    fallback=self.fallback if last else None,
-                    solver_opts=self.solver_opts,
-                    problem_opts=opts,
-                )
-            except SolverFailure:
-                if last:
-                    raise
-        raise AssertionError("unreachable")  # pragma: no cover
+        return run_ladder(
+            problem,
+            self.TOLERANCES,
+            what=what,
+            solver=self.solver,
+            fallback=self.fallback,
+            solver_opts=self.solver_opts,
+        )[0]
 
     def _solution(self, value, M, handles, scale, info, t0) -> SetSolution:
         n, l = self.n, self.l
