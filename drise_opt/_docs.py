@@ -103,6 +103,13 @@ n : int
     Dimension of ``x``.
 radius : float
     Gelbrich radius ``> 0`` (caller's units).""",
+    "sdp_PCR": """\
+P : array_like, shape (n, n)
+    Nominal prior covariance (symmetric PSD).
+C : array_like, shape (l, n)
+    Measurement matrix.
+R : array_like, shape (l, l)
+    Nominal measurement-noise covariance (symmetric positive definite).""",
 }
 
 _PLACEHOLDER = re.compile(r"^(?P<indent>[ \t]*)\{(?P<name>[A-Za-z_][A-Za-z0-9_]*)\}[ \t]*$", re.MULTILINE)

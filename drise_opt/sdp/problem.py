@@ -13,6 +13,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .._docs import fill_doc
 from ..ambiguity.moment import MomentSet
 from ..ambiguity.protocol import AmbiguitySet, check_set
 from ..ambiguity.wasserstein import WassersteinSet
@@ -267,6 +268,7 @@ class MinimaxProblem:
             values=sdp.values,
         )
 
+    @fill_doc
     def solve(
         self,
         P: np.ndarray,
@@ -282,12 +284,7 @@ class MinimaxProblem:
 
         Parameters
         ----------
-        P : array_like, shape (n, n)
-            Nominal prior covariance (symmetric PSD).
-        C : array_like, shape (l, n)
-            Measurement matrix.
-        R : array_like, shape (l, l)
-            Nominal noise covariance (symmetric positive definite).
+        {sdp_PCR}
         G : array_like, shape (n, p), optional
             Unknown-input direction; required iff the problem was built with ``p > 0``.
         state_set, noise_set, joint_set : AmbiguitySet, optional
@@ -654,6 +651,7 @@ def _error_moment(K: np.ndarray, Mxx: np.ndarray, Mxy: np.ndarray, Myy: np.ndarr
     return Mxx - cross - cross.T + K @ Myy @ K.T
 
 
+@fill_doc
 def solve_minimax(
     P: np.ndarray,
     C: np.ndarray,
@@ -670,12 +668,7 @@ def solve_minimax(
 
     Parameters
     ----------
-    P : array_like, shape (n, n)
-        Nominal prior covariance (symmetric PSD).
-    C : array_like, shape (l, n)
-        Measurement matrix.
-    R : array_like, shape (l, l)
-        Nominal measurement-noise covariance (symmetric positive definite).
+    {sdp_PCR}
     G : array_like, shape (n, p), optional
         Unknown-input direction, ``rank(C G) = p``.
     state_set, noise_set : AmbiguitySet
