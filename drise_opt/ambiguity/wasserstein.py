@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
+from .._docs import fill_doc
 from .._validate import open_unit, positive_int
 from ..errors import (
     DimensionError,
@@ -141,6 +142,7 @@ class WassersteinSet(ParamEquality, AmbiguitySet):
             )
         return float(self.radius)
 
+    @fill_doc
     def constraints(self, moments: Moments, nominal: Nominal) -> list[Any]:
         """``||delta||^2 + G(Sigma, N)^2 <= radius^2`` in the coupling form (note W3.2).
 
@@ -150,10 +152,7 @@ class WassersteinSet(ParamEquality, AmbiguitySet):
 
         Parameters
         ----------
-        moments : Moments
-            The member's covariance and, when not ``None``, its lifted shift moment.
-        nominal : Nominal
-            The nominal covariance in the SDP's units.
+        {member_moments}
         """
         import cvxpy as cp
 
@@ -167,16 +166,14 @@ class WassersteinSet(ParamEquality, AmbiguitySet):
             lhs = lhs + cp.trace(moments.shift)
         return [symmetrize_expr(coupling) >> 0, lhs <= r * r / nominal.scale]
 
+    @fill_doc
     def least_favourable_cov(self, nominal: np.ndarray, n: int | None = None) -> np.ndarray | None:
         """``n=None``: ``(1 + radius / sqrt(tr N))^2 N``, the largest-trace member (note W5);
         ``n``: the joint ball's least-favourable covariance by Frank-Wolfe (note W4).
 
         Parameters
         ----------
-        nominal : ndarray, shape (d, d)
-            Nominal covariance (caller's units).
-        n : int, optional
-            ``None``: the member of largest trace; an int: the joint case (:class:`AmbiguitySet`).
+        {least_favourable}
         """
         r = self._scalar_radius()
         N = np.asarray(nominal, dtype=float)
@@ -309,6 +306,20 @@ def bayes_posterior(Sigma: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return K, symmetrize(post)
 
 
+def bayes_fields(Sigma: np.ndarray, n: int) -> dict[str, Any]:
+    """The :class:`LeastFavourable` fields fixed by ``Sigma*``: ``covariance, gain, posterior, value``.
+
+    Parameters
+    ----------
+    Sigma : ndarray, shape (n + l, n + l)
+        The least-favourable joint covariance (stored as given, not copied).
+    n : int
+        Dimension of ``x``.
+    """
+    K, post = bayes_posterior(Sigma, n)
+    return {"covariance": Sigma, "gain": K, "posterior": post, "value": float(np.trace(post))}
+
+
 def mmse(Sigma: np.ndarray, n: int) -> float:
     """``tr(Sigma_xx - Sigma_xy Sigma_yy^{-1} Sigma_yx)``: the minimum MSE of ``x`` given ``y``."""
     return float(np.trace(bayes_posterior(Sigma, n)[1]))
@@ -353,12 +364,8 @@ def _check_joint(name: str, Sigma_nom: np.ndarray, n: int) -> np.ndarray:
 
 def nominal_solution(Sigma_nom: np.ndarray, n: int) -> LeastFavourable:
     """The radius-0 answer: ``Sigma* = Sigma_nom`` and its Bayes (Kalman) gain."""
-    K, post = bayes_posterior(Sigma_nom, n)
     return LeastFavourable(
-        covariance=Sigma_nom.copy(),
-        gain=K,
-        posterior=post,
-        value=float(np.trace(post)),
+        **bayes_fields(Sigma_nom.copy(), n),
         distance=0.0,
         radius=0.0,
         algorithm="nominal",
@@ -570,12 +577,8 @@ def frank_wolfe(
             "slows down when this exceeds about 1); use algorithm='sdp'"
         )
     Sigma = S * c
-    K, post = bayes_posterior(Sigma, n)
     return LeastFavourable(
-        covariance=Sigma,
-        gain=K,
-        posterior=post,
-        value=float(np.trace(post)),
+        **bayes_fields(Sigma, n),
         distance=gelbrich_distance(Sigma, Sigma_nom),
         radius=float(radius),
         algorithm="frank-wolfe",

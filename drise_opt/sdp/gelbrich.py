@@ -21,11 +21,11 @@ from ..ambiguity.wasserstein import (
     WassersteinSet,
     _check_joint,
     _is_definite,
-    bayes_posterior,
+    bayes_fields,
     gelbrich_distance,
     nominal_solution,
 )
-from ..errors import DimensionError, NotPositiveDefiniteError, ParameterRangeError, SolverFailure
+from ..errors import DimensionError, NotPositiveDefiniteError, ParameterRangeError
 from ..linalg import check_shape, psd_sqrt, symmetrize, symmetrize_expr
 
 __all__ = ["GelbrichSDP", "cached_sdp", "least_favourable_sdp"]
@@ -167,14 +167,10 @@ class GelbrichSDP:
         self.budget.value = radius * radius / c - float(np.trace(Sn))
         status, used, tol = self._run()
         Sigma = symmetrize(np.asarray(self.Sigma.value, dtype=float)) * c
-        K, post = bayes_posterior(Sigma, self.n)
         stats = self.problem.solver_stats
         iters = int(stats.num_iters) if stats is not None and stats.num_iters is not None else -1
         return LeastFavourable(
-            covariance=Sigma,
-            gain=K,
-            posterior=post,
-            value=float(np.trace(post)),
+            **bayes_fields(Sigma, self.n),
             distance=gelbrich_distance(Sigma, Sigma_nom),
             radius=radius,
             algorithm=f"sdp-{self.form}",
@@ -189,37 +185,18 @@ class GelbrichSDP:
         )
 
     def _run(self) -> tuple[str, str, float]:
-        from .runner import run_problem
+        from .runner import run_ladder
 
         what = f"Gelbrich SDP ({self.form} form)"
-        ladder = self.TOLERANCES if self.solver == "CLARABEL" else (math.nan,)
-        for i, tol in enumerate(ladder):
-            last = i == len(ladder) - 1
-            opts = None
-            if self.solver == "CLARABEL":
-                opts = {
-                    "CLARABEL": {
-                        "tol_gap_abs": tol,
-                        "tol_gap_rel": tol,
-                        "tol_feas": tol,
-                        "chordal_decomposition_enable": False,
-                    }
-                }
-            try:
-                info = run_problem(
-                    self.problem,
-                    what=what,
-                    solver=self.solver,
-                    fallback=self.fallback if last else None,
-                    solver_opts=self.solver_opts,
-                    problem_opts=opts,
-                )
-            except SolverFailure:
-                if last:
-                    raise
-                continue
-            return str(info[0]), str(info[1]), tol  # (status, solver used, ...)
-        raise AssertionError("unreachable")  # pragma: no cover
+        info, tol = run_ladder(
+            self.problem,
+            self.TOLERANCES,
+            what=what,
+            solver=self.solver,
+            fallback=self.fallback,
+            solver_opts=self.solver_opts,
+        )
+        return str(info[0]), str(info[1]), tol  # (status, solver used, ...)
 
     def for_size(self, n: int, l: int) -> GelbrichSDP:
         """This problem if it has sizes ``(n, l)``, else a sibling with the same settings (built once).

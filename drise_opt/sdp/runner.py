@@ -27,9 +27,10 @@ solve.
 from __future__ import annotations
 
 import difflib
+import math
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 import cvxpy as cp
@@ -42,7 +43,9 @@ __all__ = [
     "SOLVER_ERROR",
     "RunInfo",
     "check_solver",
+    "clarabel_options",
     "check_solver_opts",
+    "run_ladder",
     "run_problem",
     "sdp_solvers",
 ]
@@ -183,6 +186,35 @@ def _attempt_direct(
     return status, detail, time.perf_counter() - t0
 
 
+def clarabel_options(tol: float, *, iterative_refinement: bool = True) -> dict[str, dict[str, Any]]:
+    """Per-problem Clarabel settings (``problem_opts`` of :func:`run_problem`) at one tolerance.
+
+    The gap and feasibility tolerances are all ``tol``; chordal decomposition is off (it only adds
+    overhead for the small dense cones of this package).
+
+    Parameters
+    ----------
+    tol : float
+        ``tol_gap_abs``, ``tol_gap_rel`` and ``tol_feas``.
+    iterative_refinement : bool
+        ``False`` adds ``iterative_refinement_enable=False`` (default: Clarabel's own setting).
+
+    Returns
+    -------
+    dict
+        ``{"CLARABEL": {...}}``.
+    """
+    opts: dict[str, Any] = {
+        "tol_gap_abs": tol,
+        "tol_gap_rel": tol,
+        "tol_feas": tol,
+        "chordal_decomposition_enable": False,
+    }
+    if not iterative_refinement:
+        opts["iterative_refinement_enable"] = False
+    return {"CLARABEL": opts}
+
+
 class RunInfo(NamedTuple):
     """Outcome of :func:`run_problem`."""
 
@@ -285,3 +317,51 @@ def run_problem(
             solver=fallback,
         )
     raise SolverFailure(f"{what} not solved to optimality: {first}", status=status, solver=solver)
+
+
+def run_ladder(
+    problem: cp.Problem,
+    tolerances: Sequence[float],
+    *,
+    what: str,
+    solver: str,
+    fallback: str | None,
+    solver_opts: Mapping[str, Any] | None,
+) -> tuple[RunInfo, float]:
+    """:func:`run_problem` down a ladder of Clarabel tolerances, the fallback only on the last rung.
+
+    With another primary solver there is one attempt, without per-problem options.
+
+    Parameters
+    ----------
+    problem : cvxpy.Problem
+        The built problem.
+    tolerances : sequence of float
+        Clarabel tolerances (:func:`clarabel_options`), tried in order until one solves.
+    what, solver, fallback, solver_opts
+        As for :func:`run_problem`.
+
+    Returns
+    -------
+    tuple of (RunInfo, float)
+        The successful run and its tolerance (NaN with a solver other than Clarabel).
+    """
+    clarabel = solver == "CLARABEL"
+    ladder = tuple(tolerances) if clarabel else (math.nan,)
+    for i, tol in enumerate(ladder):
+        last = i == len(ladder) - 1
+        try:
+            info = run_problem(
+                problem,
+                what=what,
+                solver=solver,
+                fallback=fallback if last else None,
+                solver_opts=solver_opts,
+                problem_opts=clarabel_options(tol) if clarabel else None,
+            )
+        except SolverFailure:
+            if last:
+                raise
+            continue
+        return info, tol
+    raise AssertionError("unreachable")  # pragma: no cover
