@@ -64,11 +64,10 @@ def _git(*args: str) -> str:
 
 
 def pg_version() -> str:
-    """Which PG-ISE the map is of: the last commit of its module and whether the file differs from it."""
-    path = "drise_opt/filters/memory.py"
-    commit = _git("log", "-1", "--format=%h %cs", "--", path)
-    dirty = _git("status", "--porcelain", "--", path)
-    return f"`{path}` as of commit {commit}" + (" **with uncommitted changes**" if dirty else "")
+    """Which code the map is of: the checkout's commit and whether the package differs from it."""
+    commit = _git("log", "-1", "--format=%h %cs")
+    dirty = _git("status", "--porcelain", "--", "drise_opt")
+    return f"the package as of commit {commit}" + (" **with uncommitted changes in drise_opt/**" if dirty else "")
 
 
 def _outliers(prob: float, size: float) -> str:
@@ -199,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         "input in every cell with the same outlier setting, and for every method of a cell). Outliers: with the given "
         "probability per step and component, ±size measurement standard deviations. "
         f"Estimators: {', '.join(methods)} (`drise_opt.experiments.estimators`; thetas, eps, radius and "
-        f"tolerance as in the config's base). {NEW} is main's: {pg_version()}.",
+        f"tolerance as in the config's base). {NEW} and the others are those of {pg_version()}.",
         "",
         f"Computing run: {timing_text}",
         "",
