@@ -43,6 +43,18 @@ def _reproducer(G: bool = True) -> do.LTVSystem:
     return do.LTVSystem(A=A, C=C, Q=0.1 * np.eye(2), R=0.1 * np.eye(2), **kw)
 
 
+def _reproducer_drise() -> do.DRISE:
+    """DRISE on the reliability example with the thetas and eps its spectral radius was measured at."""
+    return do.DRISE(
+        _reproducer(),
+        np.zeros(2),
+        np.eye(2),
+        do.MomentSet(theta2=1.1),
+        do.MomentSet(theta2=1.05),
+        do.Contamination(eps=0.05),
+    )
+
+
 def _converged_P(est, steps: int = STEPS) -> np.ndarray:
     sys = est.system
     U = np.zeros((steps, sys.m)) if sys.has_known_input else None
@@ -218,14 +230,7 @@ def test_steady_state_refuses_what_it_cannot_solve():
 # ------------------------------------------------------------------------------------------------
 # 3. the stationary error dynamics
 def test_stationary_error_dynamics_flag_the_reliability_example():
-    est = do.DRISE(
-        _reproducer(),
-        np.zeros(2),
-        np.eye(2),
-        do.MomentSet(theta2=1.1),
-        do.MomentSet(theta2=1.05),
-        do.Contamination(eps=0.05),
-    )
+    est = _reproducer_drise()
     ss = steady_state(est)
     assert ss.is_schur  # without clipping the stationary filter is stable ...
     assert ss.saturated_radius == pytest.approx(clipped_stability(est).spectral_radius, rel=1e-10)
@@ -383,14 +388,7 @@ def copy_with_state(est, x, P):
 def test_failures_are_recorded_per_trial_or_raised():
     # the reliability example diverges after one outlier; the constant-gain filter (built anyway)
     # overflows, which is a failure of that trial
-    est = do.DRISE(
-        _reproducer(),
-        np.zeros(2),
-        np.eye(2),
-        do.MomentSet(theta2=1.1),
-        do.MomentSet(theta2=1.05),
-        do.Contamination(eps=0.05),
-    )
+    est = _reproducer_drise()
     ss = SteadyState(est, stability="ignore")
     Y = np.zeros((2, 12_000, 2))
     Y[0, 20] = [30.0, -30.0]
@@ -405,14 +403,7 @@ def test_failures_are_recorded_per_trial_or_raised():
 
 
 def test_the_stability_check_flags_the_reliability_example():
-    est = do.DRISE(
-        _reproducer(),
-        np.zeros(2),
-        np.eye(2),
-        do.MomentSet(theta2=1.1),
-        do.MomentSet(theta2=1.05),
-        do.Contamination(eps=0.05),
-    )
+    est = _reproducer_drise()
     with pytest.raises(UnstableSteadyStateError, match=r"spectral radius 1\.0689"):
         SteadyState(est)
     with pytest.warns(SteadyStateStabilityWarning, match="saturated"):
